@@ -1,0 +1,7 @@
+"""told's Rust environments and agents behind gymnasium and DI-engine/LightZero interfaces."""
+
+import torch  # noqa: F401  (loads libtorch into the process before the native module)
+
+from . import _native  # noqa: E402
+
+__version__ = _native.__version__

@@ -1,0 +1,3 @@
+fn main() {
+    println!("told {}", env!("CARGO_PKG_VERSION"));
+}

@@ -1,0 +1,108 @@
+#!/usr/bin/env bash
+# Sets up everything told needs, idempotently:
+#   1. a Python 3.11 virtual environment with the pinned packages of scripts/requirements.txt
+#      (every transitive version fixed by scripts/constraints.txt);
+#   2. the release build of the `told` binary (tch on the libtorch inside that environment's torch);
+#   3. the extension module lightzero_adapter._native, installed (editable) into that environment.
+#
+# The environment and the cargo target directories live outside the checkout, under
+# $TOLD_CACHE (default ~/.cache/told), keyed by what they depend on, so a second run takes seconds
+# and several checkouts share one build.
+#
+# Usage:
+#   scripts/bootstrap.sh              set up (or check) everything
+#   scripts/bootstrap.sh --env        print the shell exports for the environment, build nothing:
+#                                       eval "$(scripts/bootstrap.sh --env)"
+#   scripts/bootstrap.sh --help
+set -euo pipefail
+
+usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; }
+
+mode=setup
+for arg in "$@"; do
+  case "$arg" in
+    --env) mode=env ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "bootstrap.sh: unknown argument '$arg' (see --help)" >&2; exit 2 ;;
+  esac
+done
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cache=${TOLD_CACHE:-$HOME/.cache/told}
+
+step=""
+fail() { echo "bootstrap.sh: FAILED at step: $step${1:+ ($1)}" >&2; exit 1; }
+trap 'rc=$?; [ $rc -eq 0 ] || [ -z "$step" ] || echo "bootstrap.sh: FAILED at step: $step (exit $rc)" >&2' EXIT
+say() { [ "$mode" = env ] || echo "==> $*" >&2; }
+
+step="find Python 3.11"
+py=""
+for cand in "${TOLD_PYTHON:-}" python3.11 python3; do
+  [ -n "$cand" ] || continue
+  if command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+    py=$(command -v "$cand"); break
+  fi
+done
+[ -n "$py" ] || fail "no python3.11 on PATH; install Python 3.11 or set TOLD_PYTHON"
+
+venv_key=$( { "$py" -VV; cat "$root/scripts/requirements.txt" "$root/scripts/constraints.txt"; } | sha256sum | cut -c1-12)
+venv="$cache/venv-$venv_key"
+rust_key=$( { rustc -vV 2>/dev/null || echo no-rustc; echo "$venv_key"; } | sha256sum | cut -c1-12)
+target="$cache/target-$rust_key"
+target_py="$cache/target-py-$rust_key"
+
+print_env() {
+  cat <<EOF
+export VIRTUAL_ENV="$venv"
+export PATH="$venv/bin:$target/release:\$PATH"
+export CARGO_TARGET_DIR="$target"
+export LIBTORCH_USE_PYTORCH=1
+export TOLD_VENV="$venv"
+export TOLD_BIN="$target/release/told"
+export OMP_WAIT_POLICY=PASSIVE
+EOF
+}
+
+if [ "$mode" = env ]; then
+  [ -f "$venv/.complete" ] || { echo "bootstrap.sh --env: the environment $venv is not built yet; run scripts/bootstrap.sh first" >&2; exit 1; }
+  print_env
+  exit 0
+fi
+
+mkdir -p "$cache"
+
+step="create the virtual environment $venv"
+if [ ! -f "$venv/.complete" ]; then
+  say "creating $venv (first run: downloads ~6 GB, a few minutes)"
+  rm -rf "$venv"
+  "$py" -m venv "$venv" || fail
+  step="install the pinned Python packages (scripts/requirements.txt)"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade "pip<27" || fail
+  "$venv/bin/python" -m pip install --disable-pip-version-check --progress-bar off \
+    -r "$root/scripts/requirements.txt" -c "$root/scripts/constraints.txt" || fail
+  step="check the installed packages"
+  "$venv/bin/python" -c 'import torch, gymnasium, numpy, mujoco, dm_control, rerun, matplotlib, rliable, pytest' || fail
+  touch "$venv/.complete"
+else
+  say "environment $venv is ready"
+fi
+
+eval "$(print_env)"
+
+step="check the Rust toolchain"
+command -v cargo >/dev/null || fail "cargo is not on PATH"
+
+step="build the told binary (cargo build --release -p told-cli)"
+say "building told (release) in $target"
+(cd "$root" && cargo build --release --quiet -p told-cli) || fail
+"$target/release/told" --version >/dev/null || fail "the built binary does not run"
+
+step="build and install the extension module lightzero_adapter._native (maturin develop --release)"
+say "building lightzero_adapter._native in $target_py"
+(cd "$root" && CARGO_TARGET_DIR="$target_py" "$venv/bin/maturin" develop --release --quiet >"$cache/maturin.log" 2>&1) \
+  || { tail -n 40 "$cache/maturin.log" >&2; fail "see $cache/maturin.log"; }
+step="import lightzero_adapter"
+(cd /tmp && "$venv/bin/python" -c 'import lightzero_adapter') || fail
+
+step=""
+say "ready: eval \"\$(scripts/bootstrap.sh --env)\" puts python and told on PATH"

@@ -31,7 +31,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cache=${TOLD_CACHE:-$HOME/.cache/told}
 
 step=""
-fail() { echo "bootstrap.sh: FAILED at step: $step${1:+ ($1)}" >&2; exit 1; }
+fail() { echo "bootstrap.sh: FAILED at step: $step${1:+ ($1)}" >&2; step=""; exit 1; }
 trap 'rc=$?; [ $rc -eq 0 ] || [ -z "$step" ] || echo "bootstrap.sh: FAILED at step: $step (exit $rc)" >&2' EXIT
 say() { [ "$mode" = env ] || echo "==> $*" >&2; }
 
@@ -78,7 +78,7 @@ if [ ! -f "$venv/.complete" ]; then
   "$py" -m venv "$venv" || fail
   step="install the pinned Python packages (scripts/requirements.txt)"
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade "pip<27" || fail
-  "$venv/bin/python" -m pip install --disable-pip-version-check --progress-bar off \
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --progress-bar off \
     -r "$root/scripts/requirements.txt" -c "$root/scripts/constraints.txt" || fail
   step="check the installed packages"
   "$venv/bin/python" -c 'import torch, gymnasium, numpy, mujoco, dm_control, rerun, matplotlib, rliable, pytest' || fail

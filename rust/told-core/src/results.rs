@@ -1,0 +1,351 @@
+//! The result format every run writes: one folder a run holding
+//! - `run.json`: the header (resolved config, git revision, seed, machine, start and end time,
+//!   status), rewritten atomically whenever it changes;
+//! - `eval.csv`: one row per evaluation, `step,reward,seed` first (TD-MPC2's published format),
+//!   then `reward_std,reward_min,reward_max,episodes,wall_s`;
+//! - `train.jsonl`: one JSON object per line of training metrics.
+//!
+//! Rows are flushed as they are written, so a crash loses nothing already reported, and
+//! `run.json` is never half-written (write to a temporary file, then rename).
+
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+/// The columns of `eval.csv`, in order.
+pub const EVAL_COLUMNS: &[&str] = &["step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s"];
+
+/// One evaluation: the returns of its episodes at an environment step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalRow {
+    pub step: u64,
+    pub reward: f64,
+    pub seed: u64,
+    pub reward_std: f64,
+    pub reward_min: f64,
+    pub reward_max: f64,
+    pub episodes: usize,
+    pub wall_s: f64,
+}
+
+impl EvalRow {
+    /// Summarises episode returns (mean, population std, min, max).
+    pub fn from_returns(step: u64, seed: u64, returns: &[f64], wall_s: f64) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        let var = returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
+        EvalRow {
+            step,
+            reward: mean,
+            seed,
+            reward_std: var.sqrt(),
+            reward_min: returns.iter().copied().fold(f64::INFINITY, f64::min),
+            reward_max: returns.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            episodes: returns.len(),
+            wall_s,
+        }
+    }
+
+    fn csv_line(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{:.3}\n",
+            self.step, self.reward, self.seed, self.reward_std, self.reward_min, self.reward_max, self.episodes, self.wall_s
+        )
+    }
+}
+
+/// Errors of the result files.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {msg}")]
+    Format { path: PathBuf, msg: String },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ResultsError + '_ {
+    move |source| ResultsError::Io { path: path.to_path_buf(), source }
+}
+
+/// Writes `contents` to `path` atomically: a temporary file in the same folder, fsync, rename.
+pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ResultsError> {
+    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
+    {
+        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(contents).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// A run folder being written.
+pub struct RunWriter {
+    dir: PathBuf,
+    header: Value,
+    eval: File,
+    train: File,
+}
+
+impl RunWriter {
+    /// Creates (or, with `resume`, reopens) the run folder `dir` and writes its header.
+    ///
+    /// `header` holds at least `config` and `seed`; the writer adds `git_revision`, `machine`,
+    /// `start_time`, `status = "running"`, `command`. A fresh run refuses a folder that
+    /// already holds a run, naming `--resume` and `--out`.
+    pub fn create(dir: &Path, mut header: Value, resume: bool) -> Result<Self, ResultsError> {
+        let run_json = dir.join("run.json");
+        if run_json.exists() && !resume {
+            return Err(ResultsError::Format {
+                path: dir.to_path_buf(),
+                msg: "already holds a run; pass --resume to continue it, or choose another --out".into(),
+            });
+        }
+        fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let obj = header.as_object_mut().expect("the run header is a JSON object");
+        if resume && run_json.exists() {
+            let old: Value = read_json(&run_json)?;
+            obj.insert("start_time".into(), old.get("start_time").cloned().unwrap_or(Value::Null));
+            let resumes = old.get("resumed_at").and_then(Value::as_array).cloned().unwrap_or_default();
+            let mut resumes = resumes;
+            resumes.push(json!(now_rfc3339()));
+            obj.insert("resumed_at".into(), Value::Array(resumes));
+        } else {
+            obj.insert("start_time".into(), json!(now_rfc3339()));
+        }
+        obj.insert("end_time".into(), Value::Null);
+        obj.insert("status".into(), json!("running"));
+        obj.insert("git_revision".into(), json!(git_revision()));
+        obj.insert("machine".into(), machine_info());
+        obj.insert("command".into(), json!(std::env::args().collect::<Vec<_>>()));
+
+        let eval_path = dir.join("eval.csv");
+        let fresh_csv = !resume || !eval_path.exists();
+        let mut eval = OpenOptions::new().create(true).append(true).open(&eval_path).map_err(io_err(&eval_path))?;
+        if fresh_csv {
+            eval.set_len(0).map_err(io_err(&eval_path))?;
+            writeln!(eval, "{}", EVAL_COLUMNS.join(",")).map_err(io_err(&eval_path))?;
+        }
+        let train_path = dir.join("train.jsonl");
+        let train = OpenOptions::new().create(true).append(true).open(&train_path).map_err(io_err(&train_path))?;
+        if !resume {
+            train.set_len(0).map_err(io_err(&train_path))?;
+        }
+        let w = RunWriter { dir: dir.to_path_buf(), header, eval, train };
+        w.write_header()?;
+        Ok(w)
+    }
+
+    /// The run folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Sets a top-level header field and rewrites `run.json`.
+    pub fn set(&mut self, key: &str, value: Value) -> Result<(), ResultsError> {
+        self.header.as_object_mut().expect("object").insert(key.into(), value);
+        self.write_header()
+    }
+
+    fn write_header(&self) -> Result<(), ResultsError> {
+        let text = serde_json::to_string_pretty(&self.header).expect("JSON values serialise");
+        write_atomic(&self.dir.join("run.json"), text.as_bytes())
+    }
+
+    /// Appends one evaluation row to `eval.csv` and flushes it.
+    pub fn eval(&mut self, row: &EvalRow) -> Result<(), ResultsError> {
+        let path = self.dir.join("eval.csv");
+        self.eval.write_all(row.csv_line().as_bytes()).map_err(io_err(&path))?;
+        self.eval.flush().map_err(io_err(&path))
+    }
+
+    /// Appends one JSON object to `train.jsonl` and flushes it.
+    pub fn train(&mut self, metrics: &Value) -> Result<(), ResultsError> {
+        let path = self.dir.join("train.jsonl");
+        let mut line = serde_json::to_string(metrics).expect("JSON values serialise");
+        line.push('\n');
+        self.train.write_all(line.as_bytes()).map_err(io_err(&path))?;
+        self.train.flush().map_err(io_err(&path))
+    }
+
+    /// Marks the run finished (`status` = "complete" or "failed: ..."), with its end time.
+    pub fn finish(&mut self, status: &str) -> Result<(), ResultsError> {
+        let obj = self.header.as_object_mut().expect("object");
+        obj.insert("status".into(), json!(status));
+        obj.insert("end_time".into(), json!(now_rfc3339()));
+        self.write_header()
+    }
+}
+
+fn read_json(path: &Path) -> Result<Value, ResultsError> {
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    serde_json::from_str(&text).map_err(|e| ResultsError::Format { path: path.to_path_buf(), msg: e.to_string() })
+}
+
+/// Reads a run folder's `eval.csv` back (for checks and resumes).
+pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
+    let f = File::open(path).map_err(io_err(path))?;
+    let mut rows = Vec::new();
+    let mut lines = BufReader::new(f).lines();
+    let header = lines.next().transpose().map_err(io_err(path))?.unwrap_or_default();
+    let cols: Vec<&str> = header.split(',').collect();
+    if cols.len() < 3 || cols[..3] != ["step", "reward", "seed"] {
+        return Err(ResultsError::Format { path: path.to_path_buf(), msg: format!("expected the columns step,reward,seed first, found '{header}'") });
+    }
+    for (i, line) in lines.enumerate() {
+        let line = line.map_err(io_err(path))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |msg: &str| ResultsError::Format { path: path.to_path_buf(), msg: format!("line {}: {msg}: '{line}'", i + 2) };
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != EVAL_COLUMNS.len() {
+            return Err(bad("wrong number of fields"));
+        }
+        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad("not a number"));
+        rows.push(EvalRow {
+            step: f[0].parse().map_err(|_| bad("bad step"))?,
+            reward: num(1)?,
+            seed: f[2].parse().map_err(|_| bad("bad seed"))?,
+            reward_std: num(3)?,
+            reward_min: num(4)?,
+            reward_max: num(5)?,
+            episodes: f[6].parse().map_err(|_| bad("bad episodes"))?,
+            wall_s: num(7)?,
+        });
+    }
+    Ok(rows)
+}
+
+/// The git revision of the current directory's repository (with `-dirty` when it has
+/// uncommitted changes), or "unknown".
+pub fn git_revision() -> String {
+    let run = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match run(&["rev-parse", "HEAD"]) {
+        Some(rev) if !rev.is_empty() => {
+            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+            if dirty { format!("{rev}-dirty") } else { rev }
+        }
+        _ => "unknown".into(),
+    }
+}
+
+/// What machine ran this: host, OS, CPU model, cores, memory, libtorch threads.
+pub fn machine_info() -> Value {
+    let read = |p: &str| fs::read_to_string(p).unwrap_or_default();
+    let cpuinfo = read("/proc/cpuinfo");
+    let cpu = cpuinfo.lines().find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).to_string()));
+    let mem_kb = read("/proc/meminfo").lines().find_map(|l| l.strip_prefix("MemTotal:").and_then(|r| r.trim().split(' ').next()?.parse::<u64>().ok()));
+    json!({
+        "hostname": read("/proc/sys/kernel/hostname").trim(),
+        "os": std::env::consts::OS,
+        "arch": std::env::consts::ARCH,
+        "cpu": cpu,
+        "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        "memory_gib": mem_kb.map(|k| (k as f64 / 1048576.0 * 10.0).round() / 10.0),
+        "torch_threads": tch::get_num_threads(),
+        "cuda_available": tch::Cuda::is_available(),
+    })
+}
+
+/// Peak resident memory of this process in MiB (Linux `VmHWM`), if known.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status.lines().find_map(|l| l.strip_prefix("VmHWM:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// The current UTC time as RFC 3339 (`2026-12-13T06:53:25Z`).
+pub fn now_rfc3339() -> String {
+    let secs = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    rfc3339(secs)
+}
+
+fn rfc3339(secs: u64) -> String {
+    let days = (secs / 86400) as i64;
+    let rem = secs % 86400;
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rfc3339_known_dates() {
+        assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
+        assert_eq!(rfc3339(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(rfc3339(1_796_972_005), "2026-12-11T06:53:25Z");
+    }
+
+    #[test]
+    fn eval_row_statistics() {
+        let r = EvalRow::from_returns(100, 3, &[1.0, 3.0], 0.5);
+        assert_eq!((r.reward, r.reward_std, r.reward_min, r.reward_max, r.episodes), (2.0, 1.0, 1.0, 3.0, 2));
+    }
+
+    fn tmpdir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("told-results-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn run_folder_round_trip_and_resume() {
+        let dir = tmpdir("rt");
+        let mut w = RunWriter::create(&dir, json!({"config": {"a": 1}, "seed": 7}), false).unwrap();
+        w.eval(&EvalRow::from_returns(0, 7, &[-5.0, -7.0], 1.0)).unwrap();
+        w.train(&json!({"step": 1, "loss": 0.5})).unwrap();
+        drop(w);
+        let head: Value = read_json(&dir.join("run.json")).unwrap();
+        assert_eq!(head["status"], "running");
+        assert_eq!(head["seed"], 7);
+        // A second fresh run into the same folder is refused; a resume appends.
+        let err = RunWriter::create(&dir, json!({"seed": 7}), false).err().unwrap().to_string();
+        assert!(err.contains("--resume"), "{err}");
+        let mut w = RunWriter::create(&dir, json!({"config": {"a": 1}, "seed": 7}), true).unwrap();
+        w.eval(&EvalRow::from_returns(100, 7, &[-1.0], 2.0)).unwrap();
+        w.finish("complete").unwrap();
+        let rows = read_eval_csv(&dir.join("eval.csv")).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!((rows[0].step, rows[0].reward, rows[1].step), (0, -6.0, 100));
+        let head: Value = read_json(&dir.join("run.json")).unwrap();
+        assert_eq!(head["status"], "complete");
+        assert_eq!(head["resumed_at"].as_array().unwrap().len(), 1);
+        assert!(head["end_time"].is_string());
+        let train = fs::read_to_string(dir.join("train.jsonl")).unwrap();
+        assert_eq!(train.lines().count(), 1);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn eval_csv_with_wrong_columns_is_rejected() {
+        let dir = tmpdir("bad");
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(dir.join("eval.csv"), "reward,step\n1,2\n").unwrap();
+        let err = read_eval_csv(&dir.join("eval.csv")).err().unwrap().to_string();
+        assert!(err.contains("step,reward,seed"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

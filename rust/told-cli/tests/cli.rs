@@ -1,0 +1,94 @@
+//! End-to-end tests of the `told` binary: its output, its files and its errors.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn told(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_told")).args(args).output().expect("the told binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("told-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn unknown_env_names_close_ids_without_a_backtrace() {
+    let o = told(&["rollout", "--env", "CartPol-v1", "--steps", "5"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("unknown env id 'CartPol-v1'") && err.contains("CartPole-v1"), "{err}");
+    assert!(!err.contains("panicked") && !err.contains("RUST_BACKTRACE"), "{err}");
+}
+
+#[test]
+fn rollout_jsonl_is_one_transition_per_line() {
+    let o = told(&["rollout", "--env", "CartPole-v1", "--seed", "3", "--steps", "300", "--jsonl"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("each line is JSON")).collect();
+    assert_eq!(rows.len(), 300);
+    for (t, r) in rows.iter().enumerate() {
+        assert_eq!(r["t"], t as u64);
+        assert_eq!(r["obs"].as_array().unwrap().len(), 4);
+        assert!(r["action"] == 0 || r["action"] == 1);
+        assert!(r["terminated"].is_boolean() && r["truncated"].is_boolean());
+    }
+    // A random CartPole policy ends episodes well within 300 steps, and the next
+    // transition starts a new episode from a fresh obs.
+    let end = rows.iter().position(|r| r["terminated"] == true).expect("an episode terminates");
+    assert_eq!(rows[end + 1]["episode"], 1);
+    assert_ne!(rows[end + 1]["obs"], rows[end]["next_obs"]);
+    // Within an episode, each obs is the previous next_obs.
+    assert_eq!(rows[1]["obs"], rows[0]["next_obs"]);
+    // The same seed gives the same rollout.
+    let again = told(&["rollout", "--env", "CartPole-v1", "--seed", "3", "--steps", "300", "--jsonl"]);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), text);
+}
+
+#[test]
+fn train_random_writes_the_result_format() {
+    let dir = tmp("train");
+    let out = dir.to_str().unwrap();
+    let o = told(&["train", "--algo", "random", "--env", "Pendulum-v1", "--seed", "4", "--steps", "400", "--eval-every", "200", "--eval-episodes", "3", "--out", out, "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let head: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(head["status"], "complete");
+    assert_eq!(head["seed"], 4);
+    assert_eq!(head["config"]["env"], "Pendulum-v1");
+    for key in ["git_revision", "machine", "start_time", "end_time", "peak_rss_mib"] {
+        assert!(!head[key].is_null(), "run.json lacks {key}");
+    }
+    let csv = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("step,reward,seed"), "{}", lines[0]);
+    let steps: Vec<&str> = lines[1..].iter().map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(steps, ["0", "200", "400"]);
+    for l in &lines[1..] {
+        let reward: f64 = l.split(',').nth(1).unwrap().parse().unwrap();
+        // Pendulum returns of 200 steps lie in [-16.27 * 200, 0].
+        assert!((-3300.0..=0.0).contains(&reward), "{l}");
+    }
+    // Pendulum never terminates: two truncated episodes of 200 steps in 400 steps.
+    let train = std::fs::read_to_string(dir.join("train.jsonl")).unwrap();
+    let eps: Vec<serde_json::Value> = train.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(eps.len(), 2);
+    assert!(eps.iter().all(|e| e["episode_length"] == 200 && e["terminated"] == false));
+    // A second run into the same folder is refused, naming --resume.
+    let again = told(&["train", "--algo", "random", "--env", "Pendulum-v1", "--steps", "10", "--out", out, "--quiet"]);
+    assert!(!again.status.success());
+    assert!(stderr(&again).contains("--resume"), "{}", stderr(&again));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_gym_kwargs_are_explained() {
+    let o = told(&["rollout", "--env", "gym:BipedalWalker-v3", "--gym-kwargs", "[1]"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--gym-kwargs must be a JSON object"), "{}", stderr(&o));
+}

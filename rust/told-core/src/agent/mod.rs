@@ -1,0 +1,55 @@
+//! Agents: what acts in an environment and learns from what it sees.
+
+mod random;
+
+pub use random::RandomAgent;
+
+use serde_json::Value;
+use told_envs::{Action, Space};
+
+/// One environment transition, as the training loop hands it to the agent.
+#[derive(Clone, Debug)]
+pub struct Transition<'a> {
+    pub obs: &'a [f32],
+    pub action: &'a Action,
+    pub reward: f64,
+    pub next_obs: &'a [f32],
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// An agent the training loop can drive.
+pub trait Agent {
+    /// The algorithm's name (`random`, `tdmpc2`, ...).
+    fn name(&self) -> &str;
+    /// One action per observation (one observation per environment). With `eval`,
+    /// the deterministic action (planner mean, argmax); otherwise the exploring one.
+    fn act(&mut self, obs: &[&[f32]], eval: bool) -> crate::Result<Vec<Action>>;
+    /// Called after every training-env step.
+    fn observe(&mut self, _t: &Transition<'_>) {}
+    /// Called once per training-env step after `observe`; returns metrics to log, if any.
+    fn update(&mut self, _env_step: u64) -> crate::Result<Option<Value>> {
+        Ok(None)
+    }
+}
+
+/// A uniformly random element of `space` (finite boxes: uniform in the bounds; infinite
+/// bounds: a standard normal draw, as gymnasium's `Box.sample` does).
+pub fn sample_space(space: &Space, rng: &mut impl rand::Rng) -> Action {
+    match space {
+        Space::Discrete { n } => Action::Discrete(rng.random_range(0..*n)),
+        Space::Box { low, high, .. } => Action::Continuous(
+            low.iter()
+                .zip(high)
+                .map(|(&l, &h)| {
+                    if l.is_finite() && h.is_finite() {
+                        (l + (h - l) * rng.random::<f64>()) as f32
+                    } else {
+                        let n: f64 = rng.sample(rand_distr::StandardNormal);
+                        n.clamp(l, h) as f32
+                    }
+                })
+                .collect(),
+        ),
+    }
+}

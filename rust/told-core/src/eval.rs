@@ -1,0 +1,64 @@
+//! Evaluation (SPEC §4): deterministic actions on separate env instances, all episodes
+//! stepping together so the agent acts for all of them in one batched call per step.
+
+use told_envs::Env;
+
+use crate::agent::Agent;
+
+/// The seed of episode `episode` in evaluation number `eval_index` of the run seeded `run_seed`.
+///
+/// Distinct per (run, evaluation, episode), never equal to a training seed, and a pure
+/// function of its inputs, so a resumed run evaluates on the very episodes it would have.
+pub fn eval_seed(run_seed: u64, eval_index: u64, episode: usize) -> u64 {
+    let mut z = run_seed ^ 0x5eed_e7a1_0000_0000 ^ (eval_index << 20) ^ episode as u64;
+    // splitmix64 finaliser; kept below 2^63 so every backend takes it as a seed.
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    (z ^ (z >> 31)) >> 1
+}
+
+/// Runs one episode on each env (reset with the matching seed) to its end and returns
+/// the undiscounted returns, in env order.
+pub fn evaluate(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64]) -> crate::Result<Vec<f64>> {
+    assert_eq!(envs.len(), seeds.len(), "one seed per evaluation env");
+    let mut obs: Vec<Vec<f32>> = Vec::with_capacity(envs.len());
+    for (env, &seed) in envs.iter_mut().zip(seeds) {
+        obs.push(env.reset(Some(seed))?);
+    }
+    let mut returns = vec![0.0; envs.len()];
+    let mut active: Vec<usize> = (0..envs.len()).collect();
+    while !active.is_empty() {
+        let batch: Vec<&[f32]> = active.iter().map(|&i| obs[i].as_slice()).collect();
+        let actions = agent.act(&batch, true)?;
+        let mut still = Vec::with_capacity(active.len());
+        for (&i, action) in active.iter().zip(&actions) {
+            let step = envs[i].step(action)?;
+            returns[i] += step.reward;
+            obs[i] = step.obs;
+            if !(step.terminated || step.truncated) {
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    Ok(returns)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eval_seeds_are_distinct_and_stable() {
+        let mut seen = std::collections::HashSet::new();
+        for run in 0..5 {
+            for e in 0..20 {
+                for k in 0..10 {
+                    assert!(seen.insert(eval_seed(run, e, k)), "collision at {run} {e} {k}");
+                }
+            }
+        }
+        assert_eq!(eval_seed(3, 4, 5), eval_seed(3, 4, 5));
+        assert!(seen.iter().all(|s| *s < (1 << 63)));
+    }
+}

@@ -29,7 +29,7 @@ pub struct Step {
 /// Errors from environments. Each names the problem and, where there is one, the fix.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
-    #[error("unknown env id '{id}'{hint}. `told envs` lists the native and named ids; any gymnasium id works as gym:<ID>, any dm_control task as dmc:<domain>-<task>")]
+    #[error("unknown env id '{id}'{hint}; `told envs` lists the native and named ids; any gymnasium id works as gym:<ID>, any dm_control task as dmc:<domain>-<task>")]
     UnknownId { id: String, hint: String },
     #[error("bad action for {env}: expected an element of {expected}, got {got}")]
     BadActionFor { env: String, expected: String, got: String },

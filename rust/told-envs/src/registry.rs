@@ -84,7 +84,7 @@ fn make_dmc(task: &str, _: &EnvOptions) -> Result<Box<dyn Env>> {
 
 fn hint(id: &str) -> String {
     let close = suggest(id);
-    if close.is_empty() { String::new() } else { format!("; did you mean {}?", close.join(", ")) }
+    if close.is_empty() { String::new() } else { format!(" (did you mean {}?)", close.join(", ")) }
 }
 
 /// Named ids close to `id` (case-insensitive edit distance), closest first.

@@ -1,8 +1,12 @@
 //! The told algorithms: agents, the training loop, evaluation, and the result format.
 
 pub mod agent;
+pub mod config;
 mod error;
 pub mod eval;
+pub mod layers;
+pub mod math;
+pub mod planner;
 pub mod progress;
 pub mod results;
 pub mod train;

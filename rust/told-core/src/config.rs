@@ -1,0 +1,440 @@
+//! One typed configuration for every agent, with TD-MPC2's defaults, named presets,
+//! `key=value` overrides, validation, and the values derived from the task.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::Error;
+
+/// Every hyperparameter. Defaults are TD-MPC2's (nicklashansen/tdmpc2 `config.yaml`, model size 5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    // ---- architecture ----
+    /// The model-size preset the dimensions below came from (millions of parameters: 1, 5, 19, 48, 317);
+    /// informational once the dimensions are set.
+    pub model_size: u32,
+    /// Encoder layers: obs -> enc_dim x (num_enc_layers - 1) -> latent.
+    pub num_enc_layers: u32,
+    /// Width of the encoder's hidden layers.
+    pub enc_dim: i64,
+    /// Width of the hidden layers of dynamics, reward, Q and policy.
+    pub mlp_dim: i64,
+    /// Latent state size (a multiple of simnorm_dim).
+    pub latent_dim: i64,
+    /// Q-functions in the ensemble.
+    pub num_q: i64,
+    /// SimNorm group size.
+    pub simnorm_dim: i64,
+    /// Dropout after the first Linear of each Q network.
+    pub dropout: f64,
+    /// Bins of the two-hot regression of rewards and values.
+    pub num_bins: i64,
+    /// Lower end of the bins, in symlog space.
+    pub vmin: f64,
+    /// Upper end of the bins, in symlog space.
+    pub vmax: f64,
+    /// The policy's smallest log-std.
+    pub log_std_min: f64,
+    /// The policy's largest log-std.
+    pub log_std_max: f64,
+
+    // ---- optimisation ----
+    /// Adam learning rate of the world model and the policy.
+    pub lr: f64,
+    /// The encoder's learning rate as a fraction of lr.
+    pub enc_lr_scale: f64,
+    /// Gradient norm clip, world model and policy.
+    pub grad_clip_norm: f64,
+    /// Polyak rate of the target Q ensemble, and lerp rate of the running Q scale.
+    pub tau: f64,
+    /// Slices per update.
+    pub batch_size: i64,
+    /// Per-step weight decay of the losses over the horizon (rho^t).
+    pub rho: f64,
+    /// Weight of the latent consistency loss.
+    pub consistency_coef: f64,
+    /// Weight of the reward loss.
+    pub reward_coef: f64,
+    /// Weight of the value loss.
+    pub value_coef: f64,
+    /// Weight of the policy's entropy bonus.
+    pub entropy_coef: f64,
+    /// Discount; null derives it from the episode length T as clip((T/d - 1)/(T/d), min, max).
+    pub discount: Option<f64>,
+    /// d in the derived discount.
+    pub discount_denom: f64,
+    /// Lower clip of the derived discount.
+    pub discount_min: f64,
+    /// Upper clip of the derived discount.
+    pub discount_max: f64,
+    /// Replay capacity in transitions.
+    pub buffer_size: u64,
+    /// Random-action steps before learning; null derives max(1000, 5 T).
+    pub seed_steps: Option<u64>,
+    /// Updates per environment step after the seed phase (update-to-data ratio).
+    pub utd: f64,
+
+    // ---- planning (MPPI) ----
+    /// Plan with MPPI; false acts with the policy prior alone.
+    pub mpc: bool,
+    /// Planning and training horizon H.
+    pub horizon: i64,
+    /// Include gamma^H Q(z_H, pi(z_H)) in a planned trajectory's value.
+    pub terminal_q: bool,
+    /// MPPI iterations (2 more are added when action_dim >= 20).
+    pub iterations: i64,
+    /// Trajectories per iteration, policy rollouts included.
+    pub num_samples: i64,
+    /// Elite trajectories the moments are fitted to.
+    pub num_elites: i64,
+    /// Trajectories rolled out with the policy prior.
+    pub num_pi_trajs: i64,
+    /// Lower bound of the sampling std.
+    pub min_std: f64,
+    /// Upper bound (and initial value) of the sampling std.
+    pub max_std: f64,
+    /// Elite weights are exp(temperature * (value - max value)).
+    pub temperature: f64,
+
+    // ---- evaluation and bookkeeping ----
+    /// Evaluate every this many env steps.
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Write a checkpoint every this many env steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// Log training metrics every this many updates.
+    pub log_every: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            model_size: 5,
+            num_enc_layers: 2,
+            enc_dim: 256,
+            mlp_dim: 512,
+            latent_dim: 512,
+            num_q: 5,
+            simnorm_dim: 8,
+            dropout: 0.01,
+            num_bins: 101,
+            vmin: -10.0,
+            vmax: 10.0,
+            log_std_min: -10.0,
+            log_std_max: 2.0,
+            lr: 3e-4,
+            enc_lr_scale: 0.3,
+            grad_clip_norm: 20.0,
+            tau: 0.01,
+            batch_size: 256,
+            rho: 0.5,
+            consistency_coef: 20.0,
+            reward_coef: 0.1,
+            value_coef: 0.1,
+            entropy_coef: 1e-4,
+            discount: None,
+            discount_denom: 5.0,
+            discount_min: 0.95,
+            discount_max: 0.995,
+            buffer_size: 1_000_000,
+            seed_steps: None,
+            utd: 1.0,
+            mpc: true,
+            horizon: 3,
+            terminal_q: true,
+            iterations: 6,
+            num_samples: 512,
+            num_elites: 64,
+            num_pi_trajs: 24,
+            min_std: 0.05,
+            max_std: 2.0,
+            temperature: 0.5,
+            eval_every: 1000,
+            eval_episodes: 10,
+            checkpoint_every: 5000,
+            log_every: 100,
+        }
+    }
+}
+
+/// The named presets, with what each is.
+pub const PRESETS: &[(&str, &str)] = &[
+    ("tdmpc2", "TD-MPC2's defaults (model size 5)"),
+    ("paper", "the seed paper's Table 1 (Appendix C): encoder lr 1e-4, 32 policy trajectories, discount 0.99, entropy 1e-3"),
+    ("1", "TD-MPC2 model size 1 (enc 256, mlp 384, latent 128, 2 Q)"),
+    ("5", "TD-MPC2 model size 5 (enc 256, mlp 512, latent 512, 5 Q)"),
+    ("19", "TD-MPC2 model size 19 (enc 1024, mlp 1024, latent 768, 5 Q, 3 encoder layers)"),
+    ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
+    ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
+    ("cpu", "sized for one CPU core: model size 1 with a smaller MPPI search (see the README for the measurements)"),
+];
+
+impl Config {
+    /// The configuration of a named preset.
+    pub fn preset(name: &str) -> crate::Result<Self> {
+        let mut c = Config::default();
+        match name {
+            "tdmpc2" | "5" => {}
+            "paper" => {
+                c.enc_lr_scale = 1.0 / 3.0;
+                c.num_pi_trajs = 32;
+                c.discount = Some(0.99);
+                c.entropy_coef = 1e-3;
+            }
+            "1" | "19" | "48" | "317" => c.set_model_size(name.parse().expect("a number"))?,
+            "cpu" => {
+                c.set_model_size(1)?;
+                c.num_samples = 256;
+                c.num_elites = 32;
+                c.num_pi_trajs = 12;
+                c.iterations = 4;
+            }
+            _ => {
+                let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+                return Err(Error::Config(format!("unknown preset '{name}'; the presets are {}", names.join(", "))));
+            }
+        }
+        Ok(c)
+    }
+
+    /// Sets the dimensions of one of TD-MPC2's model sizes.
+    pub fn set_model_size(&mut self, size: u32) -> crate::Result<()> {
+        let (enc_layers, enc, mlp, latent, q) = match size {
+            1 => (2, 256, 384, 128, 2),
+            5 => (2, 256, 512, 512, 5),
+            19 => (3, 1024, 1024, 768, 5),
+            48 => (4, 1792, 1792, 768, 5),
+            317 => (5, 4096, 4096, 1376, 8),
+            _ => return Err(Error::Config(format!("model_size must be one of 1, 5, 19, 48, 317, got {size}"))),
+        };
+        self.model_size = size;
+        self.num_enc_layers = enc_layers;
+        self.enc_dim = enc;
+        self.mlp_dim = mlp;
+        self.latent_dim = latent;
+        self.num_q = q;
+        Ok(())
+    }
+
+    /// The valid keys, in declaration order.
+    pub fn keys() -> Vec<String> {
+        match serde_json::to_value(Config::default()) {
+            Ok(Value::Object(m)) => m.keys().cloned().collect(),
+            _ => unreachable!("Config serialises to an object"),
+        }
+    }
+
+    /// Applies one `key=value` override. Setting `model_size` sets its dimensions too.
+    pub fn set(&mut self, assignment: &str) -> crate::Result<()> {
+        let (key, raw) = assignment
+            .split_once('=')
+            .ok_or_else(|| Error::Config(format!("--set expects key=value, got '{assignment}'")))?;
+        let (key, raw) = (key.trim(), raw.trim());
+        let mut map: Map<String, Value> = match serde_json::to_value(&*self) {
+            Ok(Value::Object(m)) => m,
+            _ => unreachable!("Config serialises to an object"),
+        };
+        let Some(current) = map.get(key) else {
+            return Err(Error::Config(format!("unknown config key '{key}'; the keys are: {}", Config::keys().join(", "))));
+        };
+        let bad = |what: &str| Error::Config(format!("bad value '{raw}' for {key}: expected {what}"));
+        let value = match current {
+            Value::Bool(_) => Value::Bool(raw.parse().map_err(|_| bad("true or false"))?),
+            Value::Number(n) if n.is_u64() || n.is_i64() => Value::from(raw.parse::<i64>().map_err(|_| bad("an integer"))?),
+            Value::Number(_) => Value::from(raw.parse::<f64>().map_err(|_| bad("a number"))?),
+            Value::String(_) => Value::String(raw.to_string()),
+            // Optional keys: null (derive it) or a number.
+            Value::Null | Value::Array(_) | Value::Object(_) => {
+                if raw == "null" || raw == "auto" {
+                    Value::Null
+                } else if let Ok(i) = raw.parse::<u64>() {
+                    Value::from(i)
+                } else {
+                    Value::from(raw.parse::<f64>().map_err(|_| bad("a number, or null to derive it"))?)
+                }
+            }
+        };
+        map.insert(key.to_string(), value);
+        let mut next: Config = serde_json::from_value(Value::Object(map)).map_err(|e| bad(&e.to_string()))?;
+        if key == "model_size" {
+            next.set_model_size(next.model_size)?;
+        }
+        next.validate()?;
+        *self = next;
+        Ok(())
+    }
+
+    /// Checks every key's range; the error names the key and its valid range.
+    pub fn validate(&self) -> crate::Result<()> {
+        let err = |key: &str, range: &str, v: &dyn std::fmt::Display| Err(Error::Config(format!("{key} = {v} is out of range: {range}")));
+        let pos_i = [
+            ("enc_dim", self.enc_dim),
+            ("mlp_dim", self.mlp_dim),
+            ("latent_dim", self.latent_dim),
+            ("num_q", self.num_q),
+            ("simnorm_dim", self.simnorm_dim),
+            ("batch_size", self.batch_size),
+            ("horizon", self.horizon),
+            ("iterations", self.iterations),
+            ("num_samples", self.num_samples),
+            ("num_elites", self.num_elites),
+        ];
+        for (k, v) in pos_i {
+            if v < 1 {
+                return err(k, "at least 1", &v);
+            }
+        }
+        if self.num_enc_layers < 1 {
+            return err("num_enc_layers", "at least 1", &self.num_enc_layers);
+        }
+        if self.latent_dim % self.simnorm_dim != 0 {
+            return err("latent_dim", &format!("a multiple of simnorm_dim ({})", self.simnorm_dim), &self.latent_dim);
+        }
+        if self.num_q < 2 {
+            return err("num_q", "at least 2 (Q min/avg use two heads)", &self.num_q);
+        }
+        if self.num_bins < 2 {
+            return err("num_bins", "at least 2", &self.num_bins);
+        }
+        if self.vmin >= self.vmax {
+            return err("vmin", &format!("below vmax ({})", self.vmax), &self.vmin);
+        }
+        if self.log_std_min >= self.log_std_max {
+            return err("log_std_min", &format!("below log_std_max ({})", self.log_std_max), &self.log_std_min);
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return err("dropout", "[0, 1)", &self.dropout);
+        }
+        for (k, v) in [("lr", self.lr), ("enc_lr_scale", self.enc_lr_scale), ("grad_clip_norm", self.grad_clip_norm), ("temperature", self.temperature), ("discount_denom", self.discount_denom)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return err(k, "a positive number", &v);
+            }
+        }
+        for (k, v) in [("tau", self.tau), ("rho", self.rho)] {
+            if !(v > 0.0 && v <= 1.0) {
+                return err(k, "(0, 1]", &v);
+            }
+        }
+        for (k, v) in [("consistency_coef", self.consistency_coef), ("reward_coef", self.reward_coef), ("value_coef", self.value_coef), ("entropy_coef", self.entropy_coef)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return err(k, "a number >= 0", &v);
+            }
+        }
+        if let Some(d) = self.discount
+            && !(d > 0.0 && d <= 1.0)
+        {
+            return err("discount", "(0, 1], or null to derive it", &d);
+        }
+        if !(self.discount_min > 0.0 && self.discount_min <= self.discount_max && self.discount_max <= 1.0) {
+            return err("discount_min", &format!("(0, discount_max = {}] with discount_max <= 1", self.discount_max), &self.discount_min);
+        }
+        if !(self.utd > 0.0 && self.utd.is_finite()) {
+            return err("utd", "a positive number of updates per env step", &self.utd);
+        }
+        if self.num_pi_trajs < 0 || self.num_pi_trajs >= self.num_samples {
+            return err("num_pi_trajs", &format!("[0, num_samples = {})", self.num_samples), &self.num_pi_trajs);
+        }
+        if self.num_elites > self.num_samples {
+            return err("num_elites", &format!("at most num_samples = {}", self.num_samples), &self.num_elites);
+        }
+        if !(self.min_std > 0.0 && self.min_std <= self.max_std) {
+            return err("min_std", &format!("(0, max_std = {}]", self.max_std), &self.min_std);
+        }
+        if self.eval_every < 1 || self.eval_episodes < 1 || self.log_every < 1 {
+            return err("eval_every, eval_episodes and log_every", "at least 1", &format!("{}, {}, {}", self.eval_every, self.eval_episodes, self.log_every));
+        }
+        if self.buffer_size < 1 {
+            return err("buffer_size", "at least 1", &self.buffer_size);
+        }
+        Ok(())
+    }
+
+    /// The values derived from the task (shown at start, saved in run.json).
+    pub fn derive(&self, episode_length: usize, action_dim: usize) -> Derived {
+        let t = episode_length as f64;
+        let frac = t / self.discount_denom;
+        let discount = self.discount.unwrap_or_else(|| ((frac - 1.0) / frac).clamp(self.discount_min, self.discount_max));
+        let seed_steps = self.seed_steps.unwrap_or_else(|| 1000.max(5 * episode_length as u64));
+        let iterations = self.iterations + if action_dim >= 20 { 2 } else { 0 };
+        Derived { discount, seed_steps, iterations, episode_length, action_dim }
+    }
+}
+
+/// Values computed from the configuration and the task.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Derived {
+    /// gamma: `discount`, or derived from the episode length.
+    pub discount: f64,
+    /// Random-action steps before learning (and updates made at their end).
+    pub seed_steps: u64,
+    /// MPPI iterations, 2 more for action spaces of 20 dims or more.
+    pub iterations: i64,
+    /// The task's episode length T (its time limit).
+    pub episode_length: usize,
+    /// The agent's action dimension.
+    pub action_dim: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_every_preset_builds() {
+        Config::default().validate().unwrap();
+        for (name, _) in PRESETS {
+            Config::preset(name).unwrap().validate().unwrap();
+        }
+        assert_eq!(Config::preset("19").unwrap().num_enc_layers, 3);
+        assert_eq!(Config::preset("paper").unwrap().discount, Some(0.99));
+        let e = Config::preset("huge").unwrap_err().to_string();
+        assert!(e.contains("tdmpc2") && e.contains("cpu"), "{e}");
+    }
+
+    #[test]
+    fn set_parses_by_type_and_rejects_bad_input() {
+        let mut c = Config::default();
+        c.set("horizon=5").unwrap();
+        c.set("mpc=false").unwrap();
+        c.set("lr=1e-3").unwrap();
+        c.set("discount=0.99").unwrap();
+        assert_eq!((c.horizon, c.mpc, c.lr, c.discount), (5, false, 1e-3, Some(0.99)));
+        c.set("discount=null").unwrap();
+        assert_eq!(c.discount, None);
+        c.set("model_size=1").unwrap();
+        assert_eq!((c.mlp_dim, c.latent_dim, c.num_q), (384, 128, 2));
+
+        let e = c.set("horizn=5").unwrap_err().to_string();
+        assert!(e.contains("unknown config key 'horizn'") && e.contains("horizon"), "{e}");
+        let e = c.set("horizon=abc").unwrap_err().to_string();
+        assert!(e.contains("expected an integer"), "{e}");
+        let e = c.set("horizon=0").unwrap_err().to_string();
+        assert!(e.contains("horizon = 0 is out of range"), "{e}");
+        let e = c.set("tau=2").unwrap_err().to_string();
+        assert!(e.contains("(0, 1]"), "{e}");
+        let e = c.set("model_size=7").unwrap_err().to_string();
+        assert!(e.contains("1, 5, 19, 48, 317"), "{e}");
+        let e = c.set("horizon").unwrap_err().to_string();
+        assert!(e.contains("key=value"), "{e}");
+        // A failed set leaves the config as it was.
+        assert_eq!(c.horizon, 5);
+    }
+
+    #[test]
+    fn derived_values_follow_tdmpc2() {
+        let c = Config::default();
+        // Pendulum: T = 200 -> (40 - 1) / 40 = 0.975; seed steps max(1000, 1000).
+        let d = c.derive(200, 1);
+        assert!((d.discount - 0.975).abs() < 1e-12);
+        assert_eq!((d.seed_steps, d.iterations), (1000, 6));
+        // dog-run: T = 500 (action repeat 2), 38 action dims -> clipped 0.99, 2500 seed steps, 8 iterations.
+        let d = c.derive(500, 38);
+        assert!((d.discount - 0.99).abs() < 1e-12);
+        assert_eq!((d.seed_steps, d.iterations), (2500, 8));
+        // Long episodes clip at 0.995; short ones at 0.95.
+        assert_eq!(c.derive(1600, 4).discount, 0.995);
+        assert_eq!(c.derive(10, 1).discount, 0.95);
+    }
+}

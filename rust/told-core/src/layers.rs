@@ -1,0 +1,166 @@
+//! TD-MPC2's building blocks: NormedLinear MLPs, SimNorm, and stacked ensembles.
+//!
+//! One [`Mlp`] type serves both single networks and ensembles: an ensemble of `E` members
+//! stores every weight stacked along a leading dim (`[E, in, out]`), so the whole ensemble
+//! runs as one batched matmul per layer (no loop over members). Parameters are a flat
+//! list, so the same layer structure can run with other parameter sets (a detached copy,
+//! Polyak targets) via [`Mlp::forward_with`].
+
+use tch::nn::{Init, Path};
+use tch::Tensor;
+
+/// The nonlinearity that ends a layer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Act {
+    /// Mish, after every hidden layer's LayerNorm.
+    Mish,
+    /// Simplicial normalisation: softmax within consecutive groups of this many features.
+    SimNorm(i64),
+    /// A plain linear output.
+    Identity,
+}
+
+/// SimNorm over the last dim `[..., d]`, groups of `group` features (d divisible by group).
+pub fn simnorm(x: &Tensor, group: i64) -> Tensor {
+    let shape = x.size();
+    let d = *shape.last().expect("at least one dim");
+    let mut grouped = shape[..shape.len() - 1].to_vec();
+    grouped.extend([d / group, group]);
+    x.reshape(&grouped).softmax(-1, x.kind()).reshape(&shape)
+}
+
+#[derive(Clone, Debug)]
+struct LayerSpec {
+    inp: i64,
+    out: i64,
+    /// Linear -> (dropout) -> LayerNorm -> act, or a plain Linear when false.
+    normed: bool,
+    act: Act,
+    dropout: f64,
+}
+
+/// A multi-layer perceptron of NormedLinear layers (Linear -> LayerNorm -> act), possibly
+/// stacked into an ensemble of `members` independent networks.
+#[derive(Debug)]
+pub struct Mlp {
+    specs: Vec<LayerSpec>,
+    /// None: a single network; Some(E): an ensemble of E stacked networks.
+    members: Option<i64>,
+    /// Per layer: weight, bias, and (normed layers) LayerNorm weight and bias.
+    params: Vec<Tensor>,
+}
+
+impl Mlp {
+    /// `inp -> hidden[0] -> ... -> out`. Hidden layers are NormedLinear with Mish (dropout
+    /// `dropout` after the first Linear only); the last layer is a plain Linear, or a
+    /// NormedLinear ending in `last_act` when that is not `Identity` (TD-MPC2's encoder and
+    /// dynamics end in LayerNorm -> SimNorm). Weights start as N(0, 0.02) (TD-MPC2's
+    /// truncated normal at +-2 never truncates at that std), biases at 0, LayerNorm at (1, 0).
+    pub fn new(path: &Path<'_>, inp: i64, hidden: &[i64], out: i64, last_act: Act, dropout: f64, members: Option<i64>) -> Self {
+        let mut specs = Vec::new();
+        let mut d = inp;
+        for (i, &h) in hidden.iter().enumerate() {
+            specs.push(LayerSpec { inp: d, out: h, normed: true, act: Act::Mish, dropout: if i == 0 { dropout } else { 0.0 } });
+            d = h;
+        }
+        specs.push(LayerSpec { inp: d, out, normed: last_act != Act::Identity, act: last_act, dropout: 0.0 });
+        let lead: Vec<i64> = members.map_or(vec![], |e| vec![e]);
+        let shape = |tail: &[i64]| {
+            let mut s = lead.clone();
+            if members.is_some() && tail.len() == 1 {
+                s.push(1);
+            }
+            s.extend_from_slice(tail);
+            s
+        };
+        let mut params = Vec::new();
+        for (i, s) in specs.iter().enumerate() {
+            params.push(path.var(&format!("{i}.weight"), &shape(&[s.inp, s.out]), Init::Randn { mean: 0.0, stdev: 0.02 }));
+            params.push(path.var(&format!("{i}.bias"), &shape(&[s.out]), Init::Const(0.0)));
+            if s.normed {
+                params.push(path.var(&format!("{i}.ln.weight"), &shape(&[s.out]), Init::Const(1.0)));
+                params.push(path.var(&format!("{i}.ln.bias"), &shape(&[s.out]), Init::Const(0.0)));
+            }
+        }
+        Mlp { specs, members, params }
+    }
+
+    /// The parameters, in a fixed order (for optimisers, copies and Polyak averaging).
+    pub fn params(&self) -> &[Tensor] {
+        &self.params
+    }
+
+    /// Sets the last layer's weight to zero (TD-MPC2 does so for the reward and Q heads).
+    pub fn zero_last_weight(&mut self) {
+        let i = self.params.len() - if self.specs.last().is_some_and(|s| s.normed) { 4 } else { 2 };
+        tch::no_grad(|| {
+            let _ = self.params[i].zero_();
+        });
+    }
+
+    /// Runs the network with its own parameters. `train` enables dropout.
+    ///
+    /// Single network: `[..., inp] -> [..., out]`. Ensemble of E: `[..., inp] -> [E, ..., out]`.
+    pub fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        self.forward_with(&self.params, x, train)
+    }
+
+    /// Runs the network with another parameter set of the same structure (e.g. detached
+    /// copies, or Polyak targets).
+    pub fn forward_with(&self, params: &[Tensor], x: &Tensor, train: bool) -> Tensor {
+        let in_shape = x.size();
+        let lead = &in_shape[..in_shape.len() - 1];
+        let mut h = if self.members.is_some() { x.reshape([-1, *in_shape.last().expect("a last dim")]) } else { x.shallow_clone() };
+        let mut p = params.iter();
+        for s in &self.specs {
+            let (w, b) = (p.next().expect("weight"), p.next().expect("bias"));
+            h = h.matmul(w) + b;
+            if s.normed {
+                if s.dropout > 0.0 {
+                    h = h.dropout(s.dropout, train);
+                }
+                let (g, beta) = (p.next().expect("ln weight"), p.next().expect("ln bias"));
+                h = h.layer_norm([s.out], None::<Tensor>, None::<Tensor>, 1e-5, true) * g + beta;
+            }
+            h = match s.act {
+                Act::Mish => h.mish(),
+                Act::SimNorm(g) => simnorm(&h, g),
+                Act::Identity => h,
+            };
+        }
+        match self.members {
+            None => h,
+            Some(e) => {
+                let mut out_shape = vec![e];
+                out_shape.extend_from_slice(lead);
+                out_shape.push(self.specs.last().expect("a layer").out);
+                h.reshape(&out_shape)
+            }
+        }
+    }
+}
+
+/// Detached views of `params` (shared storage, no gradient).
+pub fn detached(params: &[Tensor]) -> Vec<Tensor> {
+    params.iter().map(Tensor::detach).collect()
+}
+
+/// Deep copies of `params`, without gradient (for Polyak targets).
+pub fn copied(params: &[Tensor]) -> Vec<Tensor> {
+    tch::no_grad(|| params.iter().map(|p| p.detach().copy()).collect())
+}
+
+/// `target <- target + tau (source - target)`, in place.
+pub fn polyak(target: &mut [Tensor], source: &[Tensor], tau: f64) {
+    tch::no_grad(|| {
+        for (t, s) in target.iter_mut().zip(source) {
+            let _ = t.lerp_(s, tau);
+        }
+    });
+}
+
+/// The number of scalars in `params`.
+pub fn numel(params: &[Tensor]) -> i64 {
+    params.iter().map(|p| p.numel() as i64).sum()
+}
+

@@ -1,0 +1,1 @@
+//! MPPI (placeholder until the planner lands).

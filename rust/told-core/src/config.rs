@@ -240,6 +240,8 @@ impl Config {
             return Err(Error::Config(format!("unknown config key '{key}'; the keys are: {}", Config::keys().join(", "))));
         };
         let bad = |what: &str| Error::Config(format!("bad value '{raw}' for {key}: expected {what}"));
+        let optional = serde_json::to_value(Config::default()).ok().and_then(|d| d.get(key).cloned()) == Some(Value::Null);
+        let current = if optional { &Value::Null } else { current };
         let value = match current {
             Value::Bool(_) => Value::Bool(raw.parse().map_err(|_| bad("true or false"))?),
             Value::Number(n) if n.is_u64() || n.is_i64() => Value::from(raw.parse::<i64>().map_err(|_| bad("an integer"))?),

@@ -10,11 +10,21 @@ use crate::agent::Agent;
 /// Distinct per (run, evaluation, episode), never equal to a training seed, and a pure
 /// function of its inputs, so a resumed run evaluates on the very episodes it would have.
 pub fn eval_seed(run_seed: u64, eval_index: u64, episode: usize) -> u64 {
-    let mut z = run_seed ^ 0x5eed_e7a1_0000_0000 ^ (eval_index << 20) ^ episode as u64;
-    // splitmix64 finaliser; kept below 2^63 so every backend takes it as a seed.
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    (z ^ (z >> 31)) >> 1
+    derive_seed(&[0x5eed_e7a1, run_seed, eval_index, episode as u64])
+}
+
+/// A seed below 2^63 (every backend takes it) derived from a sequence of words by chained
+/// splitmix64 mixing: distinct sequences give distinct seeds with overwhelming probability.
+pub fn derive_seed(words: &[u64]) -> u64 {
+    let mut h: u64 = 0x9e37_79b9_7f4a_7c15;
+    for &w in words {
+        let mut z = h ^ w;
+        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        h = z ^ (z >> 31);
+    }
+    h >> 1
 }
 
 /// Runs one episode on each env (reset with the matching seed) to its end and returns

@@ -6,10 +6,12 @@ mod error;
 pub mod eval;
 pub mod layers;
 pub mod math;
+pub mod optim;
 pub mod planner;
 pub mod progress;
 pub mod results;
 pub mod train;
+pub mod world_model;
 
 pub use error::{Error, Result};
 

@@ -11,9 +11,11 @@ pub mod native;
 pub mod python;
 mod registry;
 mod space;
+mod wrappers;
 
 pub use registry::{EnvInfo, EnvOptions, make, registry, suggest};
 pub use space::{Action, Space};
+pub use wrappers::UnitActions;
 
 /// The outcome of one environment step.
 #[derive(Clone, Debug, PartialEq)]

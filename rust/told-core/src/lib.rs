@@ -1,6 +1,7 @@
 //! The told algorithms: agents, the training loop, evaluation, and the result format.
 
 pub mod agent;
+pub mod buffer;
 pub mod config;
 mod error;
 pub mod eval;

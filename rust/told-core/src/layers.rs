@@ -75,11 +75,12 @@ impl Mlp {
         };
         let mut params = Vec::new();
         for (i, s) in specs.iter().enumerate() {
-            params.push(path.var(&format!("{i}.weight"), &shape(&[s.inp, s.out]), Init::Randn { mean: 0.0, stdev: 0.02 }));
-            params.push(path.var(&format!("{i}.bias"), &shape(&[s.out]), Init::Const(0.0)));
+            let layer = path / i;
+            params.push(layer.var("weight", &shape(&[s.inp, s.out]), Init::Randn { mean: 0.0, stdev: 0.02 }));
+            params.push(layer.var("bias", &shape(&[s.out]), Init::Const(0.0)));
             if s.normed {
-                params.push(path.var(&format!("{i}.ln.weight"), &shape(&[s.out]), Init::Const(1.0)));
-                params.push(path.var(&format!("{i}.ln.bias"), &shape(&[s.out]), Init::Const(0.0)));
+                params.push(layer.var("ln_weight", &shape(&[s.out]), Init::Const(1.0)));
+                params.push(layer.var("ln_bias", &shape(&[s.out]), Init::Const(0.0)));
             }
         }
         Mlp { specs, members, params }

@@ -33,14 +33,18 @@ pub fn symexp(x: &Tensor) -> Tensor {
 /// Two-hot encoding of scalars `[..., 1]` -> `[..., num_bins]`: `clamp(symlog(x))` split
 /// between its two neighbouring bins in proportion to its distance from each.
 /// (As in TD-MPC2, the upper neighbour of the last bin wraps to bin 0 with weight 0.)
+///
+/// Panics unless the last dim of `x` is 1 (a `[B]` input would otherwise be scattered
+/// into a single histogram of all B targets).
 pub fn two_hot(x: &Tensor, bins: &Bins) -> Tensor {
+    assert_eq!(x.size().last(), Some(&1), "two_hot takes scalars as [..., 1], got shape {:?}", x.size());
     let x = symlog(x).clamp(bins.vmin, bins.vmax);
     let pos = (x - bins.vmin) / bins.bin_size();
     let idx = pos.floor();
     let offset = &pos - &idx;
     let idx = idx.to_kind(Kind::Int64);
     let mut size = pos.size();
-    *size.last_mut().expect("x has a last dim of 1") = bins.num_bins;
+    *size.last_mut().expect("a last dim of 1") = bins.num_bins;
     let out = Tensor::zeros(&size, (pos.kind(), pos.device()));
     let upper = (&idx + 1).remainder(bins.num_bins);
     out.scatter_add(-1, &idx, &(1.0 - &offset)).scatter_add(-1, &upper, &offset)

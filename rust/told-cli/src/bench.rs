@@ -89,3 +89,75 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
     eprintln!("wrote {}", out.display());
     Ok(())
 }
+
+/// `told bench tdmpc2`: updates per second and milliseconds per action (MPPI and policy
+/// alone) for model sizes 1 and 5 and the CPU preset, on Pendulum-sized inputs, with the
+/// machine's 512-wide fp32 matmul rate measured in the same run.
+pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, out: &Path) -> anyhow::Result<()> {
+    use told_core::agent::{Agent, TdMpc2, Transition};
+    use told_core::config::Config;
+    tch::set_num_threads(1);
+    let gflops = matmul_gflops();
+    eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
+    let mut rows = Vec::new();
+    for preset in presets {
+        let mut cfg = Config::preset(preset)?;
+        cfg.seed_steps = Some(0);
+        let (obs_dim, action_dim) = (3usize, 1usize);
+        let mut agent = TdMpc2::new(cfg.clone(), obs_dim, action_dim, 200, 0, tch::Device::Cpu)?;
+        // Fill the buffer with a random episode so updates can sample.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut obs: Vec<f32> = vec![0.0; obs_dim];
+        for t in 0..400 {
+            let next: Vec<f32> = (0..obs_dim).map(|_| rand::Rng::random::<f32>(&mut rng)).collect();
+            let a = Action::Continuous(vec![rand::Rng::random::<f32>(&mut rng) * 2.0 - 1.0]);
+            agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &next, terminated: false, truncated: t % 200 == 199 });
+            obs = next;
+        }
+        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<f64> {
+            f()?; // warm-up
+            let t0 = Instant::now();
+            for _ in 0..n {
+                f()?;
+            }
+            Ok(t0.elapsed().as_secs_f64() / n as f64)
+        };
+        let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates)?;
+        let o = obs.clone();
+        agent.cfg.mpc = true;
+        let mppi = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions)?;
+        agent.cfg.mpc = false;
+        let pol = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions * 10)?;
+        eprintln!("preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms  policy action {:>6.2} ms", agent.model.num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, pol * 1e3);
+        rows.push(json!({
+            "preset": preset, "model_size": cfg.model_size, "num_params": agent.model.num_params(),
+            "update_ms": upd * 1e3, "updates_per_s": 1.0 / upd, "mppi_action_ms": mppi * 1e3, "policy_action_ms": pol * 1e3,
+            "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size,
+        }));
+    }
+    let report = json!({
+        "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU, 1 libtorch thread",
+        "matmul_512_gflops": gflops, "updates_timed": updates, "actions_timed": actions,
+        "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
+        "time": told_core::results::now_rfc3339(), "results": rows,
+    });
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    told_core::results::write_atomic(out, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// GFLOP/s of a 512x512 by 512x512 fp32 matmul on the current libtorch thread setting.
+pub fn matmul_gflops() -> f64 {
+    let a = tch::Tensor::randn([512, 512], (tch::Kind::Float, tch::Device::Cpu));
+    let b = tch::Tensor::randn([512, 512], (tch::Kind::Float, tch::Device::Cpu));
+    let _ = a.matmul(&b);
+    let n = 50;
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let _ = a.matmul(&b);
+    }
+    2.0 * 512f64.powi(3) * n as f64 / t0.elapsed().as_secs_f64() / 1e9
+}

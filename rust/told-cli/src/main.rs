@@ -8,10 +8,11 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
-use told_core::agent::{Agent, RandomAgent};
+use told_core::agent::{Agent, RandomAgent, TdMpc2};
+use told_core::config::Config;
 use told_core::progress::Progress;
 use told_core::results::RunWriter;
-use told_core::train::{TrainOptions, train};
+use told_core::train::{LoopState, TrainOptions, train};
 use told_envs::{Action, Env, EnvOptions};
 
 /// Model-based RL with planning: TD-MPC2, TOLD and TOLD-ZERO on gymnasium-exact tasks.
@@ -64,12 +65,24 @@ enum Command {
         /// Environment steps to train for.
         #[arg(long)]
         steps: u64,
-        /// Evaluate every this many env steps (and at step 0 and at the end).
-        #[arg(long, default_value_t = 1000)]
-        eval_every: u64,
-        /// Episodes per evaluation (each on its own env instance).
-        #[arg(long, default_value_t = 10)]
-        eval_episodes: usize,
+        /// Config preset (`told presets` lists them); `--set` overrides apply on top.
+        #[arg(long, default_value = "tdmpc2")]
+        preset: String,
+        /// Override a config key, e.g. `--set mpc=false --set horizon=5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Evaluate every this many env steps (the config key eval_every).
+        #[arg(long)]
+        eval_every: Option<u64>,
+        /// Episodes per evaluation (the config key eval_episodes).
+        #[arg(long)]
+        eval_episodes: Option<usize>,
+        /// libtorch device: cpu, cuda or cuda:N.
+        #[arg(long, default_value = "cpu")]
+        device: String,
+        /// libtorch intra-op threads (1 is fastest on a shared 2-core machine; see README).
+        #[arg(long, default_value_t = 1)]
+        threads: i32,
         /// The run folder. Default: results/runs/<algo>/<env>/seed_<seed>.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -81,6 +94,26 @@ enum Command {
         quiet: bool,
         #[command(flatten)]
         env_opts: EnvArgs,
+    },
+    /// Evaluate a run's checkpoint: mean, std, min, max return over N episodes.
+    Eval {
+        /// A run folder, or its checkpoint folder.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Episodes (each on its own env instance, stepping together).
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed of the evaluation episodes.
+        #[arg(long, default_value_t = 12345)]
+        seed: u64,
+        /// libtorch device: cpu, cuda or cuda:N.
+        #[arg(long, default_value = "cpu")]
+        device: String,
+    },
+    /// List the config presets, or print a preset's resolved config.
+    Presets {
+        /// Print this preset's every key and value.
+        name: Option<String>,
     },
     /// Speed benchmarks.
     Bench {
@@ -102,6 +135,21 @@ enum BenchWhat {
         /// Python with gymnasium (default: $VIRTUAL_ENV/bin/python, else python3).
         #[arg(long)]
         python: Option<PathBuf>,
+    },
+    /// TD-MPC2: updates per second and ms per action (MPPI, policy), per preset.
+    Tdmpc2 {
+        /// Presets to time (default: model sizes 1 and 5 and the CPU preset).
+        #[arg(long = "preset", default_values_t = ["1".to_string(), "5".to_string(), "cpu".to_string()])]
+        presets: Vec<String>,
+        /// Updates to time per preset.
+        #[arg(long, default_value_t = 20)]
+        updates: usize,
+        /// MPPI actions to time per preset (policy actions: 10x as many).
+        #[arg(long, default_value_t = 20)]
+        actions: usize,
+        /// Where to write the JSON report.
+        #[arg(long, default_value = "results/bench/tdmpc2.json")]
+        out: PathBuf,
     },
 }
 
@@ -138,6 +186,8 @@ enum Policy {
 enum Algo {
     /// The random-policy baseline.
     Random,
+    /// TD-MPC2: TOLD world model, MPPI planning (`--set mpc=false`: the policy prior alone).
+    Tdmpc2,
 }
 
 fn main() -> ExitCode {
@@ -155,16 +205,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Envs { native } => list_envs(native),
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
-        Command::Train { algo, env, seed, steps, eval_every, eval_episodes, out, resume, quiet, env_opts } => {
-            if eval_every == 0 || eval_episodes == 0 {
-                bail!("--eval-every and --eval-episodes must be at least 1");
+        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, quiet, env_opts } => {
+            let mut cfg = Config::preset(&preset)?;
+            if let Some(n) = eval_every {
+                cfg.set(&format!("eval_every={n}"))?;
             }
-            let opts = TrainOptions { steps, eval_every, eval_episodes, seed };
+            if let Some(n) = eval_episodes {
+                cfg.set(&format!("eval_episodes={n}"))?;
+            }
+            for kv in &set {
+                cfg.set(kv)?;
+            }
+            if threads < 1 {
+                bail!("--threads must be at least 1");
+            }
+            tch::set_num_threads(threads);
+            let device = told_core::device(&device)?;
             let algo_name = format!("{algo:?}").to_lowercase();
             let out = out.unwrap_or_else(|| PathBuf::from(format!("results/runs/{algo_name}/{}/seed_{seed}", env.replace(':', "_"))));
-            train_cmd(algo, &env, &env_opts.options()?, &opts, &out, resume, quiet)
+            let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
+            train_cmd(&run, &out, resume, quiet)
         }
+        Command::Eval { checkpoint, episodes, seed, device } => eval_cmd(&checkpoint, episodes, seed, &device),
+        Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
+        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, out } } => bench::tdmpc2(&presets, updates, actions, &out),
     }
 }
 
@@ -208,7 +273,7 @@ fn rollout(id: &str, seed: u64, steps: u64, policy: Policy, jsonl: bool, opts: &
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     use std::io::Write;
     for t in 0..steps {
-        let action = agent.act(&[obs.as_slice()], false)?.pop().expect("one action");
+        let action = agent.act(&[obs.as_slice()], &[ep_len == 0], false)?.pop().expect("one action");
         let step = env.step(&action)?;
         ep_return += step.reward;
         ep_len += 1;
@@ -242,28 +307,81 @@ fn rollout(id: &str, seed: u64, steps: u64, policy: Policy, jsonl: bool, opts: &
     Ok(())
 }
 
-fn train_cmd(algo: Algo, id: &str, env_opts: &EnvOptions, opts: &TrainOptions, out: &std::path::Path, resume: bool, quiet: bool) -> anyhow::Result<()> {
-    let mut env = make(id, env_opts)?;
-    let mut eval_envs = (0..opts.eval_episodes).map(|_| make(id, env_opts)).collect::<anyhow::Result<Vec<_>>>()?;
-    let mut agent: Box<dyn Agent> = match algo {
-        Algo::Random => Box::new(RandomAgent::new(env.action_space().clone(), opts.seed)),
-    };
+/// Everything that defines a run.
+struct RunSpec {
+    algo: Algo,
+    env: String,
+    env_opts: EnvOptions,
+    seed: u64,
+    steps: u64,
+    preset: String,
+    cfg: Config,
+    device: tch::Device,
+}
+
+/// The training env (actions in [-1, 1] for continuous tasks) and its evaluation copies.
+fn make_envs(id: &str, opts: &EnvOptions, n_eval: usize) -> anyhow::Result<(Box<dyn Env>, Vec<Box<dyn Env>>)> {
+    let unit = |e: Box<dyn Env>| -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(told_envs::UnitActions::new(e)?)) };
+    let env = unit(make(id, opts)?)?;
+    let evals = (0..n_eval).map(|_| unit(make(id, opts)?)).collect::<anyhow::Result<Vec<_>>>()?;
+    Ok((env, evals))
+}
+
+fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
+    let obs_dim = env.observation_space().flat_dim();
+    let episode_length = env.max_episode_steps().unwrap_or(1000);
+    Ok(match run.algo {
+        Algo::Random => Box::new(RandomAgent::new(env.action_space().clone(), run.seed)),
+        Algo::Tdmpc2 => {
+            let told_envs::Space::Box { shape, .. } = env.action_space() else {
+                bail!("tdmpc2 needs a continuous (Box) action space; {} has {} (use --algo told for discrete tasks)", run.env, env.action_space());
+            };
+            let action_dim = shape.iter().product();
+            Box::new(TdMpc2::new(run.cfg.clone(), obs_dim, action_dim, episode_length, run.seed, run.device)?)
+        }
+    })
+}
+
+fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool) -> anyhow::Result<()> {
+    let (mut env, mut eval_envs) = make_envs(&run.env, &run.env_opts, run.cfg.eval_episodes)?;
+    let mut agent = build_agent(run, env.as_ref())?;
+    let described = agent.describe();
     let config = json!({
-        "algo": agent.name(), "env": id, "steps": opts.steps, "eval_every": opts.eval_every,
-        "eval_episodes": opts.eval_episodes, "action_repeat": env_opts.action_repeat,
-        "gym_kwargs": env_opts.gym_kwargs,
+        "algo": agent.name(), "env": run.env, "seed": run.seed, "steps": run.steps, "preset": run.preset,
+        "agent": run.cfg, "action_repeat": run.env_opts.action_repeat, "gym_kwargs": run.env_opts.gym_kwargs,
+        "device": format!("{:?}", run.device), "threads": tch::get_num_threads(),
     });
+    if !quiet {
+        eprintln!("{} on {} (seed {}), {} env steps -> {}", agent.name(), run.env, run.seed, run.steps, out.display());
+        if !described.is_null() {
+            eprintln!("derived: {}  params: {}", described["derived"], described["num_params"]);
+        }
+    }
+    let state = if resume && out.join("run.json").exists() {
+        let state = told_core::train::prepare_resume(agent.as_mut(), out)
+            .with_context(|| format!("resuming {}", out.display()))?;
+        if !quiet {
+            eprintln!("resuming at env step {} (episode {}, {} evaluations done)", state.step, state.episode, state.evals);
+        }
+        state
+    } else {
+        LoopState::default()
+    };
     let header = json!({
-        "config": config, "seed": opts.seed, "algo": agent.name(), "env": id, "backend": env.backend(),
+        "config": config, "derived": described.get("derived"), "num_params": described.get("num_params"),
+        "seed": run.seed, "algo": agent.name(), "env": run.env, "backend": env.backend(),
         "observation_space": env.observation_space(), "action_space": env.action_space(),
         "max_episode_steps": env.max_episode_steps(),
     });
     let mut writer = RunWriter::create(out, header, resume).with_context(|| format!("opening the run folder {}", out.display()))?;
-    let mut progress = Progress::new(format!("{} {id} seed {}", agent.name(), opts.seed), opts.steps, quiet);
-    let result = train(agent.as_mut(), env.as_mut(), &mut eval_envs, opts, &mut writer, &mut progress);
+    let opts = TrainOptions { steps: run.steps, eval_every: run.cfg.eval_every, eval_episodes: run.cfg.eval_episodes, seed: run.seed, checkpoint_every: run.cfg.checkpoint_every };
+    let mut progress = Progress::new(format!("{} {} seed {}", agent.name(), run.env, run.seed), run.steps, quiet);
+    let result = train(agent.as_mut(), env.as_mut(), &mut eval_envs, &opts, state.clone(), &mut writer, &mut progress);
     writer.set("peak_rss_mib", json!(told_core::results::peak_rss_mib()))?;
     match result {
         Ok(rows) => {
+            let final_state = LoopState { step: run.steps, episode: 0, evals: state.evals + rows.len() as u64 };
+            told_core::train::save_checkpoint(agent.as_ref(), out, &final_state)?;
             writer.finish("complete")?;
             let last = rows.last().map_or(f64::NAN, |r| r.reward);
             println!("{}: {} evaluations, last eval return {last:.2}", out.display(), rows.len());
@@ -274,4 +392,56 @@ fn train_cmd(algo: Algo, id: &str, env_opts: &EnvOptions, opts: &TrainOptions, o
             Err(e.into())
         }
     }
+}
+
+fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &str) -> anyhow::Result<()> {
+    let run_dir = if checkpoint.join("run.json").exists() { checkpoint.to_path_buf() } else { checkpoint.parent().map(PathBuf::from).unwrap_or_default() };
+    let head: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("run.json")).with_context(|| format!("{} is not a run folder or its checkpoint (no run.json)", checkpoint.display()))?,
+    )?;
+    let c = &head["config"];
+    let algo = match c["algo"].as_str() {
+        Some("random") => Algo::Random,
+        Some("tdmpc2") => Algo::Tdmpc2,
+        other => bail!("run.json names an unknown algo {other:?}"),
+    };
+    let cfg: Config = serde_json::from_value(c["agent"].clone()).context("run.json's config.agent")?;
+    let env_opts = EnvOptions {
+        action_repeat: c["action_repeat"].as_u64().map(|n| n as usize),
+        gym_kwargs: c["gym_kwargs"].as_object().cloned(),
+    };
+    let run = RunSpec {
+        algo,
+        env: c["env"].as_str().unwrap_or_default().to_string(),
+        env_opts,
+        seed: c["seed"].as_u64().unwrap_or(0),
+        steps: 0,
+        preset: c["preset"].as_str().unwrap_or_default().to_string(),
+        cfg,
+        device: told_core::device(device)?,
+    };
+    tch::set_num_threads(1);
+    let (env, mut eval_envs) = make_envs(&run.env, &run.env_opts, episodes)?;
+    let mut agent = build_agent(&run, env.as_ref())?;
+    told_core::train::load_checkpoint(agent.as_mut(), &run_dir)?;
+    let seeds: Vec<u64> = (0..episodes).map(|k| told_core::eval::eval_seed(seed, u64::MAX, k)).collect();
+    let returns = told_core::eval::evaluate(agent.as_mut(), &mut eval_envs, &seeds)?;
+    let row = told_core::results::EvalRow::from_returns(0, seed, &returns, 0.0);
+    println!(
+        "{} on {}: mean {:.2}, std {:.2}, min {:.2}, max {:.2} over {} episodes",
+        agent.name(), run.env, row.reward, row.reward_std, row.reward_min, row.reward_max, row.episodes
+    );
+    Ok(())
+}
+
+fn presets_cmd(name: Option<&str>) -> anyhow::Result<()> {
+    match name {
+        None => {
+            for (n, what) in told_core::config::PRESETS {
+                println!("{n:<8} {what}");
+            }
+        }
+        Some(n) => println!("{}", serde_json::to_string_pretty(&Config::preset(n)?)?),
+    }
+    Ok(())
 }

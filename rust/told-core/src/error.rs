@@ -7,6 +7,8 @@ pub enum Error {
     Env(#[from] told_envs::EnvError),
     #[error(transparent)]
     Results(#[from] crate::results::ResultsError),
+    #[error(transparent)]
+    Buffer(#[from] crate::buffer::BufferError),
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
     #[error("{0}")]

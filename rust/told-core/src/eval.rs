@@ -35,21 +35,25 @@ pub fn evaluate(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64])
     for (env, &seed) in envs.iter_mut().zip(seeds) {
         obs.push(env.reset(Some(seed))?);
     }
-    let mut returns = vec![0.0; envs.len()];
-    let mut active: Vec<usize> = (0..envs.len()).collect();
-    while !active.is_empty() {
-        let batch: Vec<&[f32]> = active.iter().map(|&i| obs[i].as_slice()).collect();
-        let actions = agent.act(&batch, true)?;
-        let mut still = Vec::with_capacity(active.len());
-        for (&i, action) in active.iter().zip(&actions) {
-            let step = envs[i].step(action)?;
+    let n = envs.len();
+    let mut returns = vec![0.0; n];
+    let mut done = vec![false; n];
+    let mut t0 = vec![true; n];
+    while done.iter().any(|d| !d) {
+        // Every env's obs goes in (finished ones too), so a batched planner keeps one
+        // warm-start slot per env; the actions of finished envs are dropped.
+        let batch: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+        let actions = agent.act(&batch, &t0, true)?;
+        for i in 0..n {
+            if done[i] {
+                continue;
+            }
+            let step = envs[i].step(&actions[i])?;
             returns[i] += step.reward;
             obs[i] = step.obs;
-            if !(step.terminated || step.truncated) {
-                still.push(i);
-            }
+            done[i] = step.terminated || step.truncated;
         }
-        active = still;
+        t0.fill(false);
     }
     Ok(returns)
 }

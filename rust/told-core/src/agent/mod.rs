@@ -1,8 +1,10 @@
 //! Agents: what acts in an environment and learns from what it sees.
 
 mod random;
+pub mod tdmpc2;
 
 pub use random::RandomAgent;
+pub use tdmpc2::TdMpc2;
 
 use serde_json::Value;
 use told_envs::{Action, Space};
@@ -22,14 +24,28 @@ pub struct Transition<'a> {
 pub trait Agent {
     /// The algorithm's name (`random`, `tdmpc2`, ...).
     fn name(&self) -> &str;
-    /// One action per observation (one observation per environment). With `eval`,
-    /// the deterministic action (planner mean, argmax); otherwise the exploring one.
-    fn act(&mut self, obs: &[&[f32]], eval: bool) -> crate::Result<Vec<Action>>;
+    /// One action per observation (one observation per environment); `t0[i]`: env i is at
+    /// the first step of an episode. With `eval`, the deterministic action (planner mean,
+    /// argmax); otherwise the exploring one. Evaluation passes the same envs in the same
+    /// order at every step of an evaluation (finished ones included, their actions unused).
+    fn act(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> crate::Result<Vec<Action>>;
     /// Called after every training-env step.
     fn observe(&mut self, _t: &Transition<'_>) {}
     /// Called once per training-env step after `observe`; returns metrics to log, if any.
     fn update(&mut self, _env_step: u64) -> crate::Result<Option<Value>> {
         Ok(None)
+    }
+    /// Writes the agent's whole state into `dir` (checkpoints).
+    fn save(&self, _dir: &std::path::Path) -> crate::Result<()> {
+        Ok(())
+    }
+    /// Restores a state written by `save`.
+    fn load(&mut self, _dir: &std::path::Path) -> crate::Result<()> {
+        Ok(())
+    }
+    /// The resolved configuration and derived values, for run.json.
+    fn describe(&self) -> Value {
+        Value::Null
     }
 }
 

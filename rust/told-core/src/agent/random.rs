@@ -23,7 +23,7 @@ impl Agent for RandomAgent {
         "random"
     }
 
-    fn act(&mut self, obs: &[&[f32]], _eval: bool) -> crate::Result<Vec<Action>> {
+    fn act(&mut self, obs: &[&[f32]], _t0: &[bool], _eval: bool) -> crate::Result<Vec<Action>> {
         Ok(obs.iter().map(|_| sample_space(&self.space, &mut self.rng)).collect())
     }
 }

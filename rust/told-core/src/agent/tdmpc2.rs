@@ -1,0 +1,357 @@
+//! TD-MPC2 (SPEC §2): the TOLD world model trained on slices of H+1 observations, acting by
+//! MPPI over the latent model (`mpc = true`) or with the policy prior alone.
+
+use std::path::Path;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::{Value, json};
+use tch::{Device, Kind, Tensor};
+use told_envs::{Action, Space};
+
+use super::{Agent, Transition};
+use crate::buffer::ReplayBuffer as Buffer;
+use crate::config::{Config, Derived};
+use crate::eval::derive_seed;
+use crate::math;
+use crate::optim::Adam;
+use crate::planner::mppi::{Mppi, MppiConfig};
+use crate::world_model::{QParams, QReduce, WorldModel};
+use crate::{Error, Result};
+
+/// The losses and statistics of one update.
+#[derive(Clone, Debug, Default)]
+pub struct UpdateInfo {
+    pub consistency_loss: f64,
+    pub reward_loss: f64,
+    pub value_loss: f64,
+    pub total_loss: f64,
+    pub grad_norm: f64,
+    pub pi_loss: f64,
+    pub pi_grad_norm: f64,
+    pub pi_entropy: f64,
+    pub pi_scale: f64,
+}
+
+impl UpdateInfo {
+    fn json(&self) -> Value {
+        json!({
+            "consistency_loss": self.consistency_loss, "reward_loss": self.reward_loss,
+            "value_loss": self.value_loss, "total_loss": self.total_loss, "grad_norm": self.grad_norm,
+            "pi_loss": self.pi_loss, "pi_grad_norm": self.pi_grad_norm, "pi_entropy": self.pi_entropy,
+            "pi_scale": self.pi_scale,
+        })
+    }
+}
+
+/// The TD-MPC2 agent (continuous actions in [-1, 1]^A).
+pub struct TdMpc2 {
+    pub cfg: Config,
+    pub derived: Derived,
+    pub model: WorldModel,
+    optim: Adam,
+    pi_optim: Adam,
+    /// The running scale S of Q values in the policy loss.
+    scale: f64,
+    pub buffer: Buffer,
+    mppi_train: Mppi,
+    mppi_eval: Mppi,
+    seed: u64,
+    /// Updates made so far.
+    pub updates: u64,
+    /// Random draws made so far (each act and update reseeds libtorch from it).
+    draws: u64,
+    /// Fractional updates owed (utd not an integer).
+    update_credit: f64,
+    env_steps: u64,
+    episode_open: bool,
+    obs_dim: i64,
+    action_dim: i64,
+    device: Device,
+}
+
+impl TdMpc2 {
+    /// A fresh agent for a task with `obs_dim` observations, `action_dim` actions and
+    /// episodes of `episode_length` steps.
+    pub fn new(cfg: Config, obs_dim: usize, action_dim: usize, episode_length: usize, seed: u64, device: Device) -> Result<Self> {
+        cfg.validate()?;
+        let derived = cfg.derive(episode_length, action_dim);
+        tch::manual_seed(derive_seed(&[seed, 0]) as i64);
+        let model = WorldModel::new(&cfg, obs_dim as i64, action_dim as i64, false, device);
+        let optim = Adam::new(
+            vec![
+                (shallow(model.encoder.params()), cfg.lr * cfg.enc_lr_scale),
+                ([model.dynamics.params(), model.reward.params(), model.qs.params()].iter().flat_map(|p| shallow(p)).collect(), cfg.lr),
+            ],
+            1e-8,
+        );
+        let pi_optim = Adam::new(vec![(shallow(model.pi.params()), cfg.lr)], 1e-5);
+        let mppi_cfg = MppiConfig::from_config(&cfg, &derived);
+        let buffer = Buffer::new(obs_dim, action_dim, cfg.buffer_size as usize)?;
+        Ok(TdMpc2 {
+            mppi_train: Mppi::new(mppi_cfg.clone()),
+            mppi_eval: Mppi::new(mppi_cfg),
+            cfg,
+            derived,
+            model,
+            optim,
+            pi_optim,
+            scale: 1.0,
+            buffer,
+            seed,
+            updates: 0,
+            draws: 0,
+            update_credit: 0.0,
+            env_steps: 0,
+            episode_open: false,
+            obs_dim: obs_dim as i64,
+            action_dim: action_dim as i64,
+            device,
+        })
+    }
+
+    /// Reseeds libtorch's generator for the next random draw, from the run seed and a
+    /// counter kept in checkpoints, so a resumed run draws what an uninterrupted one would.
+    fn reseed(&mut self) -> u64 {
+        self.draws += 1;
+        let s = derive_seed(&[self.seed, 1, self.draws]);
+        tch::manual_seed(s as i64);
+        s
+    }
+
+    fn obs_tensor(&self, obs: &[&[f32]]) -> Tensor {
+        let flat: Vec<f32> = obs.iter().flat_map(|o| o.iter().copied()).collect();
+        Tensor::from_slice(&flat).reshape([obs.len() as i64, self.obs_dim]).to_device(self.device)
+    }
+
+    /// One gradient update of the world model and the policy on a sampled batch.
+    pub fn update_once(&mut self) -> Result<UpdateInfo> {
+        let seed = self.reseed();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (h, b) = (self.cfg.horizon, self.cfg.batch_size);
+        let batch = self.buffer.sample(b as usize, h as usize, &mut rng)?;
+        let dev = self.device;
+        let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).reshape(shape).to_device(dev);
+        let obs = t(&batch.obs, &[h + 1, b, self.obs_dim]);
+        let action = t(&batch.action, &[h, b, self.action_dim]);
+        let reward = t(&batch.reward, &[h, b, 1]);
+        let terminated = t(&batch.terminated, &[h, b, 1]);
+        let m = &self.model;
+        let gamma = self.derived.discount;
+
+        // Targets: next latents and TD targets from the target ensemble.
+        let (next_z, td) = tch::no_grad(|| {
+            let next_z = m.encode(&obs.narrow(0, 1, h));
+            let a = m.pi(&next_z).action;
+            let q = m.q(&next_z, &a, QReduce::Min, QParams::Target, false);
+            let td: Tensor = &reward + (&terminated * -1.0 + 1.0) * q * gamma;
+            (next_z, td)
+        });
+
+        // Latent rollout and the world-model losses.
+        let rho: Vec<f64> = (0..=h).map(|i| self.cfg.rho.powi(i as i32)).collect();
+        let rho_h = Tensor::from_slice(&rho[..h as usize]).to_kind(Kind::Float).to_device(dev);
+        let mut z = m.encode(&obs.get(0));
+        let mut zs = vec![z.shallow_clone()];
+        let mut consistency = Tensor::zeros([], (Kind::Float, dev));
+        for i in 0..h {
+            z = m.next(&z, &action.get(i));
+            consistency += (&z - next_z.get(i)).square().mean(Kind::Float) * rho[i as usize];
+            zs.push(z.shallow_clone());
+        }
+        let zs = Tensor::stack(&zs, 0);
+        let z_h = zs.narrow(0, 0, h);
+        let q_logits = m.q_all(&z_h, &action, QParams::Online, true);
+        let r_logits = m.reward_logits(&z_h, &action);
+        let nq = q_logits.size()[0];
+        let reward_loss = (math::soft_ce(&r_logits, &reward, &m.bins).mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_h).sum(Kind::Float) / h as f64;
+        let td_q = td.unsqueeze(0).expand([nq, h, b, 1], false);
+        let value_loss = (math::soft_ce(&q_logits, &td_q, &m.bins).mean_dim(&[2i64, 3][..], false, Kind::Float) * rho_h.unsqueeze(0)).sum(Kind::Float) / (h * nq) as f64;
+        let consistency = consistency / h as f64;
+        let total = &consistency * self.cfg.consistency_coef + &reward_loss * self.cfg.reward_coef + &value_loss * self.cfg.value_coef;
+        let total_v = total.double_value(&[]);
+        if !total_v.is_finite() {
+            let (name, v) = [("consistency", &consistency), ("reward", &reward_loss), ("value", &value_loss)]
+                .iter()
+                .map(|(n, t)| (*n, t.double_value(&[])))
+                .find(|(_, v)| !v.is_finite())
+                .unwrap_or(("total", total_v));
+            return Err(Error::NonFinite { loss: name.to_string(), value: v, step: self.env_steps });
+        }
+        self.optim.zero_grad();
+        total.backward();
+        let grad_norm = self.optim.clip_grad_norm(self.cfg.grad_clip_norm);
+        self.optim.step();
+
+        // Policy update on detached latents, Q from the detached ensemble.
+        let m = &self.model;
+        let zs = zs.detach();
+        let pi = m.pi(&zs);
+        let q = m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true);
+        let q0 = q.get(0).detach().flatten(0, -1);
+        let pct = q0.quantile(&Tensor::from_slice(&[0.05f32, 0.95]).to_device(dev), 0, false, "linear");
+        let spread = (pct.double_value(&[1]) - pct.double_value(&[0])).max(1.0);
+        self.scale += self.cfg.tau * (spread - self.scale);
+        let rho_pi = Tensor::from_slice(&rho).to_kind(Kind::Float).to_device(dev);
+        let objective = &pi.entropy * (self.cfg.entropy_coef * self.action_dim as f64) + q / self.scale;
+        let pi_loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * rho_pi).mean(Kind::Float);
+        let pi_loss_v = pi_loss.double_value(&[]);
+        if !pi_loss_v.is_finite() {
+            return Err(Error::NonFinite { loss: "policy".into(), value: pi_loss_v, step: self.env_steps });
+        }
+        self.pi_optim.zero_grad();
+        pi_loss.backward();
+        let pi_grad_norm = self.pi_optim.clip_grad_norm(self.cfg.grad_clip_norm);
+        self.pi_optim.step();
+        self.model.soft_update_target(self.cfg.tau);
+        self.updates += 1;
+        Ok(UpdateInfo {
+            consistency_loss: consistency.double_value(&[]),
+            reward_loss: reward_loss.double_value(&[]),
+            value_loss: value_loss.double_value(&[]),
+            total_loss: total_v,
+            grad_norm,
+            pi_loss: pi_loss_v,
+            pi_grad_norm,
+            pi_entropy: pi.entropy.mean(Kind::Float).double_value(&[]),
+            pi_scale: self.scale,
+        })
+    }
+
+    /// Actions for a batch of observations: MPPI or the policy prior.
+    pub fn act_tensor(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> Tensor {
+        self.reseed();
+        let o = self.obs_tensor(obs);
+        tch::no_grad(|| {
+            let z = self.model.encode(&o);
+            if self.cfg.mpc {
+                let mppi = if eval { &mut self.mppi_eval } else { &mut self.mppi_train };
+                mppi.plan(&self.model, &z, t0, eval)
+            } else {
+                let pi = self.model.pi(&z);
+                if eval { pi.mean } else { pi.action }
+            }
+        })
+    }
+
+    /// Saves the agent's whole state (model, target, optimiser moments, scale, counters,
+    /// replay buffer) into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Config(format!("{}: {e}", dir.display())))?;
+        let mut named = self.model.named_tensors();
+        for (prefix, opt) in [("optim", &self.optim), ("pi_optim", &self.pi_optim)] {
+            let (m, v) = opt.state();
+            named.extend(m.iter().enumerate().map(|(i, t)| (format!("{prefix}.m.{i}"), t.shallow_clone())));
+            named.extend(v.iter().enumerate().map(|(i, t)| (format!("{prefix}.v.{i}"), t.shallow_clone())));
+        }
+        Tensor::save_multi(&named, dir.join("model.ot"))?;
+        self.buffer.save(&dir.join("buffer.bin"))?;
+        let meta = json!({
+            "scale": self.scale, "updates": self.updates, "draws": self.draws,
+            "update_credit": self.update_credit, "env_steps": self.env_steps,
+            "episode_open": self.episode_open,
+            "optim_step": self.optim.step, "pi_optim_step": self.pi_optim.step,
+        });
+        crate::results::write_atomic(&dir.join("agent.json"), meta.to_string().as_bytes())?;
+        Ok(())
+    }
+
+    /// Restores a state written by [`TdMpc2::save`] into an agent built with the same config.
+    pub fn load(&mut self, dir: &Path) -> Result<()> {
+        let named = Tensor::load_multi_with_device(dir.join("model.ot"), self.device)?;
+        self.model.load_named(&named)?;
+        let get = |k: &str| named.iter().find(|(n, _)| n == k).map(|(_, t)| t.shallow_clone());
+        let text = std::fs::read_to_string(dir.join("agent.json")).map_err(|e| Error::Config(format!("{}: {e}", dir.display())))?;
+        let meta: Value = serde_json::from_str(&text).map_err(|e| Error::Config(format!("agent.json: {e}")))?;
+        for (prefix, step_key) in [("optim", "optim_step"), ("pi_optim", "pi_optim_step")] {
+            let opt = if prefix == "optim" { &mut self.optim } else { &mut self.pi_optim };
+            let n = opt.state().0.len();
+            let collect = |kind: &str| (0..n).map(|i| get(&format!("{prefix}.{kind}.{i}"))).collect::<Option<Vec<_>>>();
+            let (m, v) = collect("m").zip(collect("v")).ok_or_else(|| Error::Config(format!("checkpoint lacks the {prefix} moments")))?;
+            opt.load_state(&m, &v, meta[step_key].as_i64().unwrap_or(0));
+        }
+        self.buffer = Buffer::load(&dir.join("buffer.bin"))?;
+        self.scale = meta["scale"].as_f64().unwrap_or(1.0);
+        self.updates = meta["updates"].as_u64().unwrap_or(0);
+        self.draws = meta["draws"].as_u64().unwrap_or(0);
+        self.update_credit = meta["update_credit"].as_f64().unwrap_or(0.0);
+        self.env_steps = meta["env_steps"].as_u64().unwrap_or(0);
+        self.episode_open = meta["episode_open"].as_bool().unwrap_or(false);
+        self.mppi_train.reset();
+        self.mppi_eval.reset();
+        Ok(())
+    }
+}
+
+impl Agent for TdMpc2 {
+    fn name(&self) -> &str {
+        "tdmpc2"
+    }
+
+    fn act(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> Result<Vec<Action>> {
+        if !eval && self.env_steps < self.derived.seed_steps {
+            // Seed phase: uniform random actions in [-1, 1].
+            let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(&[self.seed, 2, self.env_steps]));
+            let space = Space::uniform_box(-1.0, 1.0, &[self.action_dim as usize]);
+            return Ok(obs.iter().map(|_| super::sample_space(&space, &mut rng)).collect());
+        }
+        let a = self.act_tensor(obs, t0, eval).to_device(Device::Cpu).to_kind(Kind::Float);
+        let flat = Vec::<f32>::try_from(a.flatten(0, -1)).map_err(Error::Torch)?;
+        Ok(flat.chunks(self.action_dim as usize).map(|c| Action::Continuous(c.to_vec())).collect())
+    }
+
+    fn observe(&mut self, t: &Transition<'_>) {
+        if !self.episode_open {
+            self.buffer.start_episode(t.obs).expect("observation width checked at construction");
+            self.episode_open = true;
+        }
+        let Action::Continuous(a) = t.action else { unreachable!("TD-MPC2 acts in a box") };
+        self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated).expect("widths checked at construction");
+        if t.terminated || t.truncated {
+            self.episode_open = false;
+        }
+        self.env_steps += 1;
+    }
+
+    fn update(&mut self, env_step: u64) -> Result<Option<Value>> {
+        let seed_steps = self.derived.seed_steps;
+        let n = if env_step < seed_steps {
+            0
+        } else if env_step == seed_steps {
+            // The end of the seed phase: as many updates as seed steps, at once.
+            seed_steps
+        } else {
+            self.update_credit += self.cfg.utd;
+            let n = self.update_credit.floor();
+            self.update_credit -= n;
+            n as u64
+        };
+        let mut last = None;
+        for _ in 0..n {
+            let info = self.update_once()?;
+            if self.updates % self.cfg.log_every == 0 {
+                let mut v = info.json();
+                v["updates"] = json!(self.updates);
+                last = Some(v);
+            }
+        }
+        Ok(last)
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        TdMpc2::save(self, dir)
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        TdMpc2::load(self, dir)
+    }
+
+    fn describe(&self) -> Value {
+        json!({"config": self.cfg, "derived": self.derived, "num_params": self.model.num_params()})
+    }
+}
+
+/// Handles sharing the storage of `params` (what an optimiser updates in place).
+fn shallow(params: &[Tensor]) -> Vec<Tensor> {
+    params.iter().map(Tensor::shallow_clone).collect()
+}

@@ -213,9 +213,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let Some(n) = eval_episodes {
                 cfg.set(&format!("eval_episodes={n}"))?;
             }
-            for kv in &set {
-                cfg.set(kv)?;
-            }
+            cfg.apply(&set)?;
             if threads < 1 {
                 bail!("--threads must be at least 1");
             }

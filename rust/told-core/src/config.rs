@@ -226,8 +226,25 @@ impl Config {
         }
     }
 
-    /// Applies one `key=value` override. Setting `model_size` sets its dimensions too.
+    /// Applies one `key=value` override and validates. Setting `model_size` sets its dimensions too.
     pub fn set(&mut self, assignment: &str) -> crate::Result<()> {
+        self.apply(&[assignment])
+    }
+
+    /// Applies `key=value` overrides in order, then validates the result once (so related
+    /// keys such as num_samples and num_elites can change together). On error the config
+    /// is left as it was.
+    pub fn apply<S: AsRef<str>>(&mut self, assignments: &[S]) -> crate::Result<()> {
+        let mut next = self.clone();
+        for a in assignments {
+            next.assign(a.as_ref())?;
+        }
+        next.validate()?;
+        *self = next;
+        Ok(())
+    }
+
+    fn assign(&mut self, assignment: &str) -> crate::Result<()> {
         let (key, raw) = assignment
             .split_once('=')
             .ok_or_else(|| Error::Config(format!("--set expects key=value, got '{assignment}'")))?;
@@ -263,7 +280,6 @@ impl Config {
         if key == "model_size" {
             next.set_model_size(next.model_size)?;
         }
-        next.validate()?;
         *self = next;
         Ok(())
     }

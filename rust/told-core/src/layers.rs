@@ -131,7 +131,9 @@ impl Mlp {
         }
         match self.members {
             None => h,
-            Some(e) => {
+            Some(_) => {
+                // The members of this parameter set (a subset of the ensemble may be passed).
+                let e = params[0].size()[0];
                 let mut out_shape = vec![e];
                 out_shape.extend_from_slice(lead);
                 out_shape.push(self.specs.last().expect("a layer").out);

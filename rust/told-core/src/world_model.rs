@@ -158,11 +158,19 @@ impl WorldModel {
         }
     }
 
-    /// Two randomly chosen Q heads, decoded and combined: `[..., 1]`.
+    /// Two randomly chosen Q heads, decoded and combined: `[..., 1]`. Only the two chosen
+    /// members run (their weights are gathered from the stacked ensemble first).
     pub fn q(&self, z: &Tensor, a: &Tensor, reduce: QReduce, params: QParams, train: bool) -> Tensor {
-        let all = self.q_all(z, a, params, train);
-        let idx = Tensor::randperm(self.num_q, (Kind::Int64, all.device())).narrow(0, 0, 2);
-        let two = math::two_hot_inv(&all.index_select(0, &idx), &self.bins);
+        let idx = Tensor::randperm(self.num_q, (Kind::Int64, z.device())).narrow(0, 0, 2);
+        let source: Vec<Tensor> = match params {
+            QParams::Online => self.qs.params().iter().map(Tensor::shallow_clone).collect(),
+            QParams::Detached => detached(self.qs.params()),
+            QParams::Target => self.q_target.iter().map(Tensor::shallow_clone).collect(),
+        };
+        let two: Vec<Tensor> = source.iter().map(|p| p.index_select(0, &idx)).collect();
+        let za = Tensor::cat(&[z, a], -1);
+        let logits = self.qs.forward_with(&two, &za, train && params != QParams::Target);
+        let two = math::two_hot_inv(&logits, &self.bins);
         match reduce {
             QReduce::Min => two.amin(0, false),
             QReduce::Avg => two.mean_dim(0, false, Kind::Float),

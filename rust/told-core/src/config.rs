@@ -168,7 +168,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("19", "TD-MPC2 model size 19 (enc 1024, mlp 1024, latent 768, 5 Q, 3 encoder layers)"),
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
-    ("cpu", "sized for one CPU core: model size 1 with a smaller MPPI search (see the README for the measurements)"),
+    ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
 ];
 
 impl Config {
@@ -186,9 +186,13 @@ impl Config {
             "1" | "19" | "48" | "317" => c.set_model_size(name.parse().expect("a number"))?,
             "cpu" => {
                 c.set_model_size(1)?;
-                c.num_samples = 256;
-                c.num_elites = 32;
-                c.num_pi_trajs = 12;
+                c.enc_dim = 128;
+                c.mlp_dim = 256;
+                c.latent_dim = 64;
+                c.batch_size = 64;
+                c.num_samples = 128;
+                c.num_elites = 16;
+                c.num_pi_trajs = 8;
                 c.iterations = 4;
             }
             _ => {

@@ -332,7 +332,7 @@ fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
         Algo::Random => Box::new(RandomAgent::new(env.action_space().clone(), run.seed)),
         Algo::Tdmpc2 => {
             let told_envs::Space::Box { shape, .. } = env.action_space() else {
-                bail!("tdmpc2 needs a continuous (Box) action space; {} has {} (use --algo told for discrete tasks)", run.env, env.action_space());
+                bail!("tdmpc2 needs a continuous (Box) action space; {} has {}", run.env, env.action_space());
             };
             let action_dim = shape.iter().product();
             Box::new(TdMpc2::new(run.cfg.clone(), obs_dim, action_dim, episode_length, run.seed, run.device)?)

@@ -92,3 +92,42 @@ fn bad_gym_kwargs_are_explained() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--gym-kwargs must be a JSON object"), "{}", stderr(&o));
 }
+
+#[test]
+fn tdmpc2_trains_checkpoints_and_evaluates() {
+    let dir = tmp("tdmpc2");
+    let out = dir.to_str().unwrap();
+    let sets = [
+        "enc_dim=16", "mlp_dim=16", "latent_dim=8", "batch_size=8", "num_samples=16", "num_elites=4",
+        "num_pi_trajs=2", "iterations=1", "seed_steps=200",
+    ];
+    let mut args = vec!["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--preset", "1", "--steps", "250", "--eval-every", "250", "--eval-episodes", "2", "--out", out, "--quiet"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let o = told(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let head: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(head["config"]["agent"]["mlp_dim"], 16);
+    assert_eq!(head["derived"]["seed_steps"], 200);
+    assert_eq!(head["derived"]["discount"], 0.975);
+    assert!(dir.join("checkpoint/model.ot").exists() && dir.join("checkpoint/buffer.bin").exists());
+    let e = told(&["eval", "--checkpoint", out, "--episodes", "2"]);
+    assert!(e.status.success(), "{}", stderr(&e));
+    let text = String::from_utf8_lossy(&e.stdout);
+    assert!(text.contains("tdmpc2 on Pendulum-v1: mean") && text.contains("over 2 episodes"), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn config_mistakes_are_explained() {
+    let o = told(&["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--steps", "10", "--set", "horizn=3"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("unknown config key 'horizn'") && err.contains("horizon"), "{err}");
+    let o = told(&["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--steps", "10", "--preset", "big"]);
+    assert!(stderr(&o).contains("unknown preset 'big'"), "{}", stderr(&o));
+    let o = told(&["train", "--algo", "tdmpc2", "--env", "CartPole-v1", "--steps", "10"]);
+    let err = stderr(&o);
+    assert!(err.contains("needs a continuous (Box) action space") && !err.contains("panicked"), "{err}");
+}

@@ -47,7 +47,9 @@ done
 
 venv_key=$( { "$py" -VV; cat "$root/scripts/requirements.txt" "$root/scripts/constraints.txt"; } | sha256sum | cut -c1-12)
 venv="$cache/venv-$venv_key"
-rust_key=$( { rustc -vV 2>/dev/null || echo no-rustc; echo "$venv_key"; } | sha256sum | cut -c1-12)
+# The Rust builds depend on the toolchain and on libtorch (the torch pin), not on the other packages.
+rust_key=$( { rustc -vV 2>/dev/null || echo no-rustc; grep -E '^torch==' "$root/scripts/requirements.txt"; } | sha256sum | cut -c1-12)
+test_key=$(sha256sum "$root/scripts/requirements-test.txt" | cut -c1-12)
 target="$cache/target-$rust_key"
 target_py="$cache/target-py-$rust_key"
 
@@ -85,6 +87,15 @@ if [ ! -f "$venv/.complete" ]; then
   touch "$venv/.complete"
 else
   say "environment $venv is ready"
+fi
+
+step="install the test-only packages (scripts/requirements-test.txt)"
+if [ ! -f "$venv/.test-$test_key" ]; then
+  say "installing the test-only packages (mctx, jax)"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --progress-bar off \
+    -r "$root/scripts/requirements-test.txt" -c "$root/scripts/constraints.txt" || fail
+  "$venv/bin/python" -c 'import mctx, jax' || fail
+  rm -f "$venv"/.test-* && touch "$venv/.test-$test_key"
 fi
 
 eval "$(print_env)"

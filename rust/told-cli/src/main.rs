@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
-use told_core::agent::{Agent, RandomAgent, TdMpc2};
+use told_core::agent::{Agent, AgentKind, RandomAgent, TdMpc2};
 use told_core::config::Config;
 use told_core::progress::Progress;
 use told_core::results::RunWriter;
@@ -182,12 +182,27 @@ enum Policy {
     Random,
 }
 
-#[derive(Copy, Clone, Debug, ValueEnum)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 enum Algo {
     /// The random-policy baseline.
     Random,
     /// TD-MPC2: TOLD world model, MPPI planning (`--set mpc=false`: the policy prior alone).
     Tdmpc2,
+    /// TOLD with discrete actions, acting with its categorical policy ("bare TOLD").
+    Told,
+    /// TOLD-ZERO: TOLD with discrete actions, acting by tree search (`--set search=puct|gumbel`).
+    ToldZero,
+}
+
+impl Algo {
+    fn name(self) -> &'static str {
+        match self {
+            Algo::Random => "random",
+            Algo::Tdmpc2 => "tdmpc2",
+            Algo::Told => "told",
+            Algo::ToldZero => "told-zero",
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -219,7 +234,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             tch::set_num_threads(threads);
             let device = told_core::device(&device)?;
-            let algo_name = format!("{algo:?}").to_lowercase();
+            let algo_name = algo.name();
             let out = out.unwrap_or_else(|| PathBuf::from(format!("results/runs/{algo_name}/{}/seed_{seed}", env.replace(':', "_"))));
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
             train_cmd(&run, &out, resume, quiet)
@@ -337,6 +352,13 @@ fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
             let action_dim = shape.iter().product();
             Box::new(TdMpc2::new(run.cfg.clone(), obs_dim, action_dim, episode_length, run.seed, run.device)?)
         }
+        Algo::Told | Algo::ToldZero => {
+            let told_envs::Space::Discrete { n } = env.action_space() else {
+                bail!("{} needs a discrete action space; {} has {} (use --algo tdmpc2 for continuous tasks)", run.algo.name(), run.env, env.action_space());
+            };
+            let kind = if run.algo == Algo::Told { AgentKind::Told } else { AgentKind::ToldZero };
+            Box::new(TdMpc2::new_discrete(kind, run.cfg.clone(), obs_dim, *n, episode_length, run.seed, run.device)?)
+        }
     })
 }
 
@@ -401,6 +423,8 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
     let algo = match c["algo"].as_str() {
         Some("random") => Algo::Random,
         Some("tdmpc2") => Algo::Tdmpc2,
+        Some("told") => Algo::Told,
+        Some("told-zero") => Algo::ToldZero,
         other => bail!("run.json names an unknown algo {other:?}"),
     };
     let cfg: Config = serde_json::from_value(c["agent"].clone()).context("run.json's config.agent")?;

@@ -96,6 +96,9 @@ pub struct Config {
     pub max_std: f64,
     /// Elite weights are exp(temperature * (value - max value)).
     pub temperature: f64,
+    /// Evaluation acts with the first step of MPPI's final weighted mean; false (TD-MPC2's
+    /// code) draws one elite by weight, without exploration noise.
+    pub mppi_eval_mean: bool,
 
     // ---- evaluation and bookkeeping ----
     /// Evaluate every this many env steps.
@@ -106,6 +109,33 @@ pub struct Config {
     pub checkpoint_every: u64,
     /// Log training metrics every this many updates.
     pub log_every: u64,
+
+    // ---- discrete actions: TOLD and TOLD-ZERO (SPEC §3) ----
+    /// The TD target's action choice at z': "expect" (sum_a pi(a|z') Q(z', a)) or "max".
+    pub td_target: String,
+    /// TOLD-ZERO's root selection: "puct" (MuZero) or "gumbel" (Gumbel MuZero).
+    pub search: String,
+    /// Simulations per search.
+    pub simulations: i64,
+    /// pUCT's c1.
+    pub c1: f64,
+    /// pUCT's c2.
+    pub c2: f64,
+    /// Dirichlet noise concentration at the root while collecting.
+    pub dirichlet_alpha: f64,
+    /// Weight of the Dirichlet noise in the root prior while collecting (0: none).
+    pub dirichlet_fraction: f64,
+    /// Visit-count temperature at the start of training (acting samples a ∝ N^(1/T)).
+    pub visit_temperature_start: f64,
+    /// Visit-count temperature at the end of training (linear in env steps in between).
+    pub visit_temperature_end: f64,
+    /// Gumbel search: the most actions considered at the root.
+    pub max_considered_actions: i64,
+    /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
+    /// to the search policy instead), or "add" (both).
+    pub search_teacher: String,
+    /// Weight of the search-teacher cross-entropy.
+    pub teacher_coef: f64,
 }
 
 impl Default for Config {
@@ -151,10 +181,23 @@ impl Default for Config {
             min_std: 0.05,
             max_std: 2.0,
             temperature: 0.5,
+            mppi_eval_mean: false,
             eval_every: 1000,
             eval_episodes: 10,
             checkpoint_every: 5000,
             log_every: 100,
+            td_target: "expect".into(),
+            search: "puct".into(),
+            simulations: 25,
+            c1: 1.25,
+            c2: 19652.0,
+            dirichlet_alpha: 0.3,
+            dirichlet_fraction: 0.25,
+            visit_temperature_start: 1.0,
+            visit_temperature_end: 0.25,
+            max_considered_actions: 16,
+            search_teacher: "none".into(),
+            teacher_coef: 1.0,
         }
     }
 }
@@ -369,6 +412,24 @@ impl Config {
         }
         if self.buffer_size < 1 {
             return err("buffer_size", "at least 1", &self.buffer_size);
+        }
+        for (k, v, allowed) in [
+            ("td_target", &self.td_target, &["expect", "max"][..]),
+            ("search", &self.search, &["puct", "gumbel"][..]),
+            ("search_teacher", &self.search_teacher, &["none", "replace", "add"][..]),
+        ] {
+            if !allowed.contains(&v.as_str()) {
+                return err(k, &format!("one of {}", allowed.join(", ")), v);
+            }
+        }
+        if self.simulations < 1 || self.max_considered_actions < 1 {
+            return err("simulations and max_considered_actions", "at least 1", &format!("{}, {}", self.simulations, self.max_considered_actions));
+        }
+        if !(0.0..=1.0).contains(&self.dirichlet_fraction) || self.dirichlet_alpha <= 0.0 {
+            return err("dirichlet_fraction", "[0, 1] with dirichlet_alpha > 0", &self.dirichlet_fraction);
+        }
+        if self.visit_temperature_start < 0.0 || self.visit_temperature_end < 0.0 || self.c1 <= 0.0 || self.c2 <= 0.0 || self.teacher_coef < 0.0 {
+            return err("visit temperatures, c1, c2 and teacher_coef", "non-negative (c1, c2 positive)", &"");
         }
         Ok(())
     }

@@ -13,7 +13,7 @@ pub fn eval_seed(run_seed: u64, eval_index: u64, episode: usize) -> u64 {
     derive_seed(&[0x5eed_e7a1, run_seed, eval_index, episode as u64])
 }
 
-/// A seed below 2^63 (every backend takes it) derived from a sequence of words by chained
+/// A seed below 2^31 (every backend takes it: dm_control's RandomState needs < 2^32) derived from a sequence of words by chained
 /// splitmix64 mixing: distinct sequences give distinct seeds with overwhelming probability.
 pub fn derive_seed(words: &[u64]) -> u64 {
     let mut h: u64 = 0x9e37_79b9_7f4a_7c15;
@@ -24,7 +24,7 @@ pub fn derive_seed(words: &[u64]) -> u64 {
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
         h = z ^ (z >> 31);
     }
-    h >> 1
+    h >> 33
 }
 
 /// Runs one episode on each env (reset with the matching seed) to its end and returns
@@ -73,6 +73,6 @@ mod tests {
             }
         }
         assert_eq!(eval_seed(3, 4, 5), eval_seed(3, 4, 5));
-        assert!(seen.iter().all(|s| *s < (1 << 63)));
+        assert!(seen.iter().all(|s| *s < (1 << 31)));
     }
 }

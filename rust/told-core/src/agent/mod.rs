@@ -2,9 +2,10 @@
 
 mod random;
 pub mod tdmpc2;
+pub mod told;
 
 pub use random::RandomAgent;
-pub use tdmpc2::TdMpc2;
+pub use tdmpc2::{AgentKind, TdMpc2};
 
 use serde_json::Value;
 use told_envs::{Action, Space};

@@ -1,5 +1,7 @@
 //! TD-MPC2 (SPEC §2): the TOLD world model trained on slices of H+1 observations, acting by
-//! MPPI over the latent model (`mpc = true`) or with the policy prior alone.
+//! MPPI over the latent model (`mpc = true`) or with the policy prior alone; and the same
+//! agent in discrete action spaces (SPEC §3): "bare TOLD", acting with its categorical
+//! policy, and TOLD-ZERO, acting by tree search over the latent model.
 
 use std::path::Path;
 
@@ -31,6 +33,8 @@ pub struct UpdateInfo {
     pub pi_grad_norm: f64,
     pub pi_entropy: f64,
     pub pi_scale: f64,
+    /// Mean of the policy's Q at t = 0 (V for discrete agents).
+    pub pi_q_mean: f64,
 }
 
 impl UpdateInfo {
@@ -39,7 +43,7 @@ impl UpdateInfo {
             "consistency_loss": self.consistency_loss, "reward_loss": self.reward_loss,
             "value_loss": self.value_loss, "total_loss": self.total_loss, "grad_norm": self.grad_norm,
             "pi_loss": self.pi_loss, "pi_grad_norm": self.pi_grad_norm, "pi_entropy": self.pi_entropy,
-            "pi_scale": self.pi_scale,
+            "pi_scale": self.pi_scale, "pi_q_mean": self.pi_q_mean,
         })
     }
 }
@@ -68,16 +72,52 @@ pub struct TdMpc2 {
     obs_dim: i64,
     action_dim: i64,
     device: Device,
+    /// Which agent this is: tdmpc2, told or told-zero.
+    kind: AgentKind,
+}
+
+/// The three agents one implementation serves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AgentKind {
+    /// Continuous actions, MPPI or the policy prior.
+    Tdmpc2,
+    /// Discrete actions, the categorical policy alone (the paper's "bare TOLD").
+    Told,
+    /// Discrete actions, tree search over the latent model.
+    ToldZero,
+}
+
+impl AgentKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            AgentKind::Tdmpc2 => "tdmpc2",
+            AgentKind::Told => "told",
+            AgentKind::ToldZero => "told-zero",
+        }
+    }
+    fn discrete(self) -> bool {
+        self != AgentKind::Tdmpc2
+    }
 }
 
 impl TdMpc2 {
     /// A fresh agent for a task with `obs_dim` observations, `action_dim` actions and
     /// episodes of `episode_length` steps.
     pub fn new(cfg: Config, obs_dim: usize, action_dim: usize, episode_length: usize, seed: u64, device: Device) -> Result<Self> {
+        Self::build(AgentKind::Tdmpc2, cfg, obs_dim, action_dim, episode_length, seed, device)
+    }
+
+    /// The discrete-action agent (`AgentKind::Told` or `AgentKind::ToldZero`) over `n_actions` actions.
+    pub fn new_discrete(kind: AgentKind, cfg: Config, obs_dim: usize, n_actions: usize, episode_length: usize, seed: u64, device: Device) -> Result<Self> {
+        assert!(kind.discrete(), "new_discrete takes told or told-zero");
+        Self::build(kind, cfg, obs_dim, n_actions, episode_length, seed, device)
+    }
+
+    fn build(kind: AgentKind, cfg: Config, obs_dim: usize, action_dim: usize, episode_length: usize, seed: u64, device: Device) -> Result<Self> {
         cfg.validate()?;
-        let derived = cfg.derive(episode_length, action_dim);
+        let derived = cfg.derive(episode_length, if kind.discrete() { 1 } else { action_dim });
         tch::manual_seed(derive_seed(&[seed, 0]) as i64);
-        let model = WorldModel::new(&cfg, obs_dim as i64, action_dim as i64, false, device);
+        let model = WorldModel::new(&cfg, obs_dim as i64, action_dim as i64, kind.discrete(), device);
         let optim = Adam::new(
             vec![
                 (shallow(model.encoder.params()), cfg.lr * cfg.enc_lr_scale),
@@ -107,6 +147,7 @@ impl TdMpc2 {
             obs_dim: obs_dim as i64,
             action_dim: action_dim as i64,
             device,
+            kind,
         })
     }
 
@@ -142,8 +183,12 @@ impl TdMpc2 {
         // Targets: next latents and TD targets from the target ensemble.
         let (next_z, td) = tch::no_grad(|| {
             let next_z = m.encode(&obs.narrow(0, 1, h));
-            let a = m.pi(&next_z).action;
-            let q = m.q(&next_z, &a, QReduce::Min, QParams::Target, false);
+            let q = if m.discrete {
+                super::told::next_value(m, &next_z, self.cfg.td_target == "max")
+            } else {
+                let a = m.pi(&next_z).action;
+                m.q(&next_z, &a, QReduce::Min, QParams::Target, false)
+            };
             let td: Tensor = &reward + (&terminated * -1.0 + 1.0) * q * gamma;
             (next_z, td)
         });
@@ -186,14 +231,22 @@ impl TdMpc2 {
         // Policy update on detached latents, Q from the detached ensemble.
         let m = &self.model;
         let zs = zs.detach();
-        let pi = m.pi(&zs);
-        let q = m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true);
+        // Continuous: Q of a sampled action, entropy scaled by A (TD-MPC2). Discrete: the
+        // exact expectation sum_a pi(a|z) Q(z, a) and the discrete entropy (SPEC §3).
+        let (q, entropy, entropy_scale) = if m.discrete {
+            let (v, h) = super::told::policy_terms(m, &zs);
+            (v, h, 1.0)
+        } else {
+            let pi = m.pi(&zs);
+            (m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true), pi.entropy, self.action_dim as f64)
+        };
         let q0 = q.get(0).detach().flatten(0, -1);
         let pct = q0.quantile(&Tensor::from_slice(&[0.05f32, 0.95]).to_device(dev), 0, false, "linear");
         let spread = (pct.double_value(&[1]) - pct.double_value(&[0])).max(1.0);
+        let pi_q_mean = q0.mean(Kind::Float).double_value(&[]);
         self.scale += self.cfg.tau * (spread - self.scale);
         let rho_pi = Tensor::from_slice(&rho).to_kind(Kind::Float).to_device(dev);
-        let objective = &pi.entropy * (self.cfg.entropy_coef * self.action_dim as f64) + q / self.scale;
+        let objective = &entropy * (self.cfg.entropy_coef * entropy_scale) + q / self.scale;
         let pi_loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * rho_pi).mean(Kind::Float);
         let pi_loss_v = pi_loss.double_value(&[]);
         if !pi_loss_v.is_finite() {
@@ -213,18 +266,20 @@ impl TdMpc2 {
             grad_norm,
             pi_loss: pi_loss_v,
             pi_grad_norm,
-            pi_entropy: pi.entropy.mean(Kind::Float).double_value(&[]),
+            pi_entropy: entropy.mean(Kind::Float).double_value(&[]),
             pi_scale: self.scale,
+            pi_q_mean,
         })
     }
 
-    /// Actions for a batch of observations: MPPI or the policy prior.
+    /// Actions for a batch of observations: MPPI or the policy prior (continuous, `[E, A]`);
+    /// the policy's one-hot choice (discrete, `[E, n]`).
     pub fn act_tensor(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> Tensor {
         self.reseed();
         let o = self.obs_tensor(obs);
         tch::no_grad(|| {
             let z = self.model.encode(&o);
-            if self.cfg.mpc {
+            if self.cfg.mpc && !self.model.discrete {
                 let mppi = if eval { &mut self.mppi_eval } else { &mut self.mppi_train };
                 mppi.plan(&self.model, &z, t0, eval)
             } else {
@@ -232,6 +287,11 @@ impl TdMpc2 {
                 if eval { pi.mean } else { pi.action }
             }
         })
+    }
+
+    /// TOLD-ZERO's actions: a tree search from each observation's latent.
+    fn search_actions(&mut self, _obs: &[&[f32]], _eval: bool) -> Result<Tensor> {
+        Err(Error::Config("told-zero: the tree search is not built yet".into()))
     }
 
     /// Saves the agent's whole state (model, target, optimiser moments, scale, counters,
@@ -285,10 +345,20 @@ impl TdMpc2 {
 
 impl Agent for TdMpc2 {
     fn name(&self) -> &str {
-        "tdmpc2"
+        self.kind.name()
     }
 
     fn act(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> Result<Vec<Action>> {
+        if !eval && self.env_steps < self.derived.seed_steps && self.kind.discrete() {
+            let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(&[self.seed, 2, self.env_steps]));
+            let space = Space::Discrete { n: self.action_dim as usize };
+            return Ok(obs.iter().map(|_| super::sample_space(&space, &mut rng)).collect());
+        }
+        if self.kind.discrete() {
+            let idx = if self.kind == AgentKind::ToldZero { self.search_actions(obs, eval)? } else { self.act_tensor(obs, t0, eval).argmax(-1, false) };
+            let idx = Vec::<i64>::try_from(idx.to_device(Device::Cpu)).map_err(Error::Torch)?;
+            return Ok(idx.into_iter().map(|a| Action::Discrete(a as usize)).collect());
+        }
         if !eval && self.env_steps < self.derived.seed_steps {
             // Seed phase: uniform random actions in [-1, 1].
             let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(&[self.seed, 2, self.env_steps]));
@@ -305,7 +375,14 @@ impl Agent for TdMpc2 {
             self.buffer.start_episode(t.obs).expect("observation width checked at construction");
             self.episode_open = true;
         }
-        let Action::Continuous(a) = t.action else { unreachable!("TD-MPC2 acts in a box") };
+        let one_hot;
+        let a: &[f32] = match t.action {
+            Action::Continuous(a) => a,
+            Action::Discrete(i) => {
+                one_hot = (0..self.action_dim as usize).map(|k| if k == *i { 1.0 } else { 0.0 }).collect::<Vec<f32>>();
+                &one_hot
+            }
+        };
         self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated).expect("widths checked at construction");
         if t.terminated || t.truncated {
             self.episode_open = false;

@@ -1,5 +1,6 @@
 //! Planners over a learned latent model: MPPI (continuous actions) and, later, tree search.
 
+pub mod mcts;
 pub mod mppi;
 
 use tch::Tensor;
@@ -15,4 +16,17 @@ pub trait LatentModel {
     fn pi_sample(&self, z: &Tensor) -> Tensor;
     /// `Q_avg(z, a)`: the mean of two randomly chosen Q heads, decoded: `[N, 1]`.
     fn q_avg(&self, z: &Tensor, a: &Tensor) -> Tensor;
+}
+
+/// What the tree search needs of a world model with `n` discrete actions. Batched: `z` is
+/// `[N, latent]`, `a` is `[N]` (Int64 action indices); all run without gradient.
+pub trait DiscreteLatentModel {
+    /// The number of actions n.
+    fn num_actions(&self) -> i64;
+    /// Expands edges (z, a): the reward `R(z, a)` `[N]` (computed from the parent's latent)
+    /// and the child latent `d(z, a)` `[N, latent]`.
+    fn recurrent(&self, z: &Tensor, a: &Tensor) -> (Tensor, Tensor);
+    /// Evaluates latents: the prior pi(.|z) as probabilities `[N, n]` and the value
+    /// V(z) = sum_a pi(a|z) Q_avg(z, a) `[N]`.
+    fn prior_and_value(&self, z: &Tensor) -> (Tensor, Tensor);
 }

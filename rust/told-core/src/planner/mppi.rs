@@ -76,7 +76,7 @@ impl MppiConfig {
             discount: derived.discount,
             terminal_q: cfg.terminal_q,
             action_dim: derived.action_dim as i64,
-            eval_mean: false,
+            eval_mean: cfg.mppi_eval_mean,
         }
     }
 }

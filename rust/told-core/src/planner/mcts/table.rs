@@ -1,0 +1,205 @@
+//! A tabular [`DiscreteLatentModel`]: `S` states, latent = one-hot of the state, transitions,
+//! rewards, priors and values read from tables. Exact (no learned part), so a search over it
+//! can be compared number for number with mctx given the same tables; it counts its calls.
+//! Also the tree-operations benchmark, which runs over it.
+
+use std::cell::Cell;
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use tch::{Kind, Tensor};
+
+use super::search::search;
+use super::{SearchConfig, SearchKind};
+use crate::planner::DiscreteLatentModel;
+
+/// The tables (row-major) and their tensors, in `kind` (kept on the CPU, moved to the
+/// latents' device per call).
+#[derive(Debug)]
+pub struct TableModel {
+    pub num_states: usize,
+    pub num_actions: usize,
+    /// `[S, A]`: the next state of (s, a).
+    pub next: Vec<i64>,
+    /// `[S, A]`: `R(s, a)`.
+    pub reward: Vec<f64>,
+    /// `[S, A]`: `pi(.|s)`, rows summing to 1.
+    pub prior: Vec<f64>,
+    /// `[S]`: `V(s)`.
+    pub value: Vec<f64>,
+    kind: Kind,
+    next_t: Tensor,
+    reward_t: Tensor,
+    prior_t: Tensor,
+    value_t: Tensor,
+    recurrent_calls: Cell<usize>,
+    prior_value_calls: Cell<usize>,
+    model_time: Cell<Duration>,
+}
+
+impl TableModel {
+    /// A model from its tables (see the fields for shapes); latents and outputs of `kind`.
+    pub fn new(
+        num_states: usize,
+        num_actions: usize,
+        next: Vec<i64>,
+        reward: Vec<f64>,
+        prior: Vec<f64>,
+        value: Vec<f64>,
+        kind: Kind,
+    ) -> Self {
+        let (s, a) = (num_states, num_actions);
+        assert!(
+            next.len() == s * a && reward.len() == s * a && prior.len() == s * a && value.len() == s,
+            "TableModel: table sizes"
+        );
+        assert!(next.iter().all(|&x| (0..s as i64).contains(&x)), "TableModel: next states out of range");
+        TableModel {
+            num_states,
+            num_actions,
+            next_t: Tensor::from_slice(&next),
+            reward_t: Tensor::from_slice(&reward).to_kind(kind),
+            prior_t: Tensor::from_slice(&prior).to_kind(kind).view([s as i64, a as i64]),
+            value_t: Tensor::from_slice(&value).to_kind(kind),
+            next,
+            reward,
+            prior,
+            value,
+            kind,
+            recurrent_calls: Cell::new(0),
+            prior_value_calls: Cell::new(0),
+            model_time: Cell::new(Duration::ZERO),
+        }
+    }
+
+    /// Random tables from `seed`: uniform next states, rewards and values uniform in [-1, 1],
+    /// priors `softmax(N(0, 1.5^2))` per state. Float64.
+    pub fn random(num_states: usize, num_actions: usize, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (s, a) = (num_states, num_actions);
+        let next = (0..s * a).map(|_| rng.random_range(0..s as i64)).collect();
+        let reward = (0..s * a).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut prior = Vec::with_capacity(s * a);
+        for _ in 0..s {
+            let l: Vec<f64> = (0..a).map(|_| 1.5 * rng.sample::<f64, _>(StandardNormal)).collect();
+            prior.extend(super::select::softmax(&l));
+        }
+        let value = (0..s).map(|_| rng.random_range(-1.0..1.0)).collect();
+        TableModel::new(num_states, num_actions, next, reward, prior, value, Kind::Double)
+    }
+
+    /// The same model with rewards and values multiplied by `c`.
+    pub fn scaled(&self, c: f64) -> Self {
+        let scale = |x: &[f64]| x.iter().map(|v| v * c).collect();
+        TableModel::new(
+            self.num_states,
+            self.num_actions,
+            self.next.clone(),
+            scale(&self.reward),
+            self.prior.clone(),
+            scale(&self.value),
+            self.kind,
+        )
+    }
+
+    /// One-hot latents of `states`: `[len, S]`.
+    pub fn latents(&self, states: &[i64]) -> Tensor {
+        Tensor::from_slice(states).one_hot(self.num_states as i64).to_kind(self.kind)
+    }
+
+    /// `(recurrent calls, prior_and_value calls)` so far.
+    pub fn calls(&self) -> (usize, usize) {
+        (self.recurrent_calls.get(), self.prior_value_calls.get())
+    }
+
+    /// Wall time spent inside the model's methods so far.
+    pub fn model_time(&self) -> Duration {
+        self.model_time.get()
+    }
+
+    fn timed<T>(&self, f: impl FnOnce() -> T) -> T {
+        let t0 = Instant::now();
+        let out = f();
+        self.model_time.set(self.model_time.get() + t0.elapsed());
+        out
+    }
+}
+
+impl DiscreteLatentModel for TableModel {
+    fn num_actions(&self) -> i64 {
+        self.num_actions as i64
+    }
+
+    fn recurrent(&self, z: &Tensor, a: &Tensor) -> (Tensor, Tensor) {
+        self.recurrent_calls.set(self.recurrent_calls.get() + 1);
+        self.timed(|| {
+            let d = z.device();
+            let edge = z.argmax(1, false) * self.num_actions as i64 + a;
+            let next = self.next_t.to_device(d).index_select(0, &edge);
+            (self.reward_t.to_device(d).index_select(0, &edge), next.one_hot(self.num_states as i64).to_kind(self.kind))
+        })
+    }
+
+    fn prior_and_value(&self, z: &Tensor) -> (Tensor, Tensor) {
+        self.prior_value_calls.set(self.prior_value_calls.get() + 1);
+        self.timed(|| {
+            let (d, s) = (z.device(), z.argmax(1, false));
+            (self.prior_t.to_device(d).index_select(0, &s), self.value_t.to_device(d).index_select(0, &s))
+        })
+    }
+}
+
+/// Throughput of one configuration of [`bench_tree_ops`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct TreeOpsBench {
+    pub num_roots: usize,
+    pub num_simulations: usize,
+    pub num_actions: usize,
+    pub searches: usize,
+    /// Wall time of all searches.
+    pub total: Duration,
+    /// Of which inside the table model's calls.
+    pub model: Duration,
+    /// Root-simulations (one per root per simulation) per second, model included.
+    pub sims_per_sec: f64,
+    /// Root-simulations per second of everything but the model calls: selection, backup,
+    /// latent gathers and writes, copies to the CPU.
+    pub tree_sims_per_sec: f64,
+}
+
+/// Times `searches` pUCT searches (after one warm-up) of `num_roots` roots with
+/// `num_simulations` simulations over a random 64-state table model with `num_actions`
+/// actions, on the CPU, and separates the time inside the model from the rest.
+pub fn bench_tree_ops(
+    num_roots: usize,
+    num_simulations: usize,
+    num_actions: usize,
+    searches: usize,
+    kind: SearchKind,
+) -> TreeOpsBench {
+    let model = TableModel::random(64, num_actions, 0);
+    let roots: Vec<i64> = (0..num_roots as i64).map(|i| i % 64).collect();
+    let z = model.latents(&roots);
+    let cfg = SearchConfig { num_simulations, kind, ..SearchConfig::default() };
+    let _ = search(&model, &z, &cfg, None, None);
+    let m0 = model.model_time();
+    let t0 = Instant::now();
+    for _ in 0..searches {
+        let _ = search(&model, &z, &cfg, None, None);
+    }
+    let total = t0.elapsed();
+    let model_dt = model.model_time() - m0;
+    let sims = (searches * num_roots * num_simulations) as f64;
+    TreeOpsBench {
+        num_roots,
+        num_simulations,
+        num_actions,
+        searches,
+        total,
+        model: model_dt,
+        sims_per_sec: sims / total.as_secs_f64(),
+        tree_sims_per_sec: sims / (total.saturating_sub(model_dt)).as_secs_f64().max(1e-12),
+    }
+}

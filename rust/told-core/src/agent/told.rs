@@ -64,3 +64,78 @@ impl DiscreteLatentModel for WorldModel {
         (probs, v)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use tch::Device;
+
+    fn model() -> WorldModel {
+        let mut c = Config::preset("1").unwrap();
+        c.apply(&["enc_dim=16", "mlp_dim=16", "latent_dim=8"]).unwrap();
+        tch::manual_seed(3);
+        let m = WorldModel::new(&c, 4, 3, true, Device::Cpu);
+        // Give Q a non-trivial last layer (it starts at zero), so actions differ in value.
+        tch::no_grad(|| {
+            for p in m.qs.params() {
+                let mut p = p.shallow_clone();
+                let _ = p.g_add_(&(p.randn_like() * 0.5));
+            }
+        });
+        m
+    }
+
+    fn pi_grad_norm(m: &WorldModel) -> f64 {
+        m.pi.params().iter().map(|p| if p.grad().defined() { p.grad().square().sum(Kind::Float).double_value(&[]) } else { 0.0 }).sum::<f64>().sqrt()
+    }
+
+    #[test]
+    fn the_policy_objective_has_a_gradient_from_q() {
+        let m = model();
+        let z = m.encode(&Tensor::randn([32, 4], (Kind::Float, Device::Cpu))).detach();
+        // Ours: the exact expectation over actions; Q alone (no entropy) moves the policy.
+        let (v, _h) = policy_terms(&m, &z);
+        v.sum(Kind::Float).backward();
+        let ours = pi_grad_norm(&m);
+        assert!(ours > 1e-4, "the expected-Q objective must reach the policy: {ours}");
+        for p in m.pi.params() {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        // The seed's: Q of a sampled one-hot action carries no gradient to the policy.
+        let a = m.pi(&z).action;
+        let q = m.q(&z, &a, QReduce::Avg, QParams::Detached, false);
+        let _ = q.sum(Kind::Float).f_backward();
+        assert_eq!(pi_grad_norm(&m), 0.0);
+    }
+
+    #[test]
+    fn q_every_action_equals_q_of_each_one_hot() {
+        let m = model();
+        let z = m.encode(&Tensor::randn([5, 4], (Kind::Float, Device::Cpu)));
+        // One head pair is drawn per call: compare with the mean over all heads instead.
+        tch::manual_seed(11);
+        let all = q_every_action(&m, &z, QReduce::Avg, QParams::Online, false);
+        for a in 0..3 {
+            tch::manual_seed(11);
+            let one = Tensor::from_slice(&[a as i64]).one_hot(3).to_kind(Kind::Float).expand([5, 3], false);
+            let q = m.q(&z, &one, QReduce::Avg, QParams::Online, false).squeeze_dim(-1);
+            let diff = (all.select(-1, a) - q).abs().max().double_value(&[]);
+            assert!(diff < 1e-5, "action {a}: {diff}");
+        }
+    }
+
+    #[test]
+    fn max_and_expectation_targets_bound_each_other() {
+        let m = model();
+        let z = m.encode(&Tensor::randn([16, 4], (Kind::Float, Device::Cpu)));
+        tch::manual_seed(5);
+        let e = next_value(&m, &z, false);
+        tch::manual_seed(5);
+        let mx = next_value(&m, &z, true);
+        assert!((mx - e).min().double_value(&[]) >= -1e-5, "max over actions is at least the expectation");
+    }
+}

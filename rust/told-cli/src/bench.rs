@@ -161,3 +161,47 @@ pub fn matmul_gflops() -> f64 {
     }
     2.0 * 512f64.powi(3) * n as f64 / t0.elapsed().as_secs_f64() / 1e9
 }
+
+/// `told bench told-zero`: search throughput, side by side the two ways LightZero's C++ tree
+/// is quoted: the tree operations alone (a table model), and with a latent-128 MLP world
+/// model in libtorch on one thread. Root-simulations per second (one per root per simulation).
+pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, out: &Path) -> anyhow::Result<()> {
+    use told_core::config::Config;
+    use told_core::planner::mcts::{self, SearchConfig, SearchKind};
+    use told_core::world_model::WorldModel;
+    tch::set_num_threads(1);
+    let mut rows = Vec::new();
+    for (name, kind) in [("puct", SearchKind::Puct), ("gumbel", SearchKind::Gumbel(Default::default()))] {
+        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, kind.clone());
+        let mut cfg = Config::preset("1")?;
+        cfg.apply(&["enc_dim=128", "mlp_dim=128", "latent_dim=128"])?;
+        let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
+        let scfg = SearchConfig { num_simulations: simulations, kind, ..SearchConfig::default() };
+        let obs = tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu));
+        let z = tch::no_grad(|| model.encode(&obs));
+        let _ = tch::no_grad(|| mcts::search(&model, &z, &scfg, None, None));
+        let t0 = Instant::now();
+        for _ in 0..searches {
+            let _ = tch::no_grad(|| mcts::search(&model, &z, &scfg, None, None));
+        }
+        let with_model = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
+        eprintln!(
+            "{name:<6} {roots} roots x {simulations} sims, {actions} actions: tree ops alone {:>10.0} sims/s, with the latent-128 MLP model {:>8.0} sims/s",
+            tree.tree_sims_per_sec, with_model
+        );
+        rows.push(json!({"search": name, "tree_ops_sims_per_s": tree.tree_sims_per_sec, "table_model_sims_per_s": tree.sims_per_sec, "mlp_model_sims_per_s": with_model}));
+    }
+    let report = json!({
+        "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",
+        "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
+        "lightzero_reference": {"tree_ops_sims_per_s": 780000, "with_latent128_mlp_torch_sims_per_s": 15000, "note": "LightZero's compiled C++ tree, measured on this machine (issue text)"},
+        "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
+        "time": told_core::results::now_rfc3339(), "results": rows,
+    });
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    told_core::results::write_atomic(out, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}

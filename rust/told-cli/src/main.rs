@@ -151,6 +151,24 @@ enum BenchWhat {
         #[arg(long, default_value = "results/bench/tdmpc2.json")]
         out: PathBuf,
     },
+    /// TOLD-ZERO: tree-search simulations per second, tree alone and with an MLP model.
+    ToldZero {
+        /// Roots searched together.
+        #[arg(long, default_value_t = 8)]
+        roots: usize,
+        /// Simulations per search.
+        #[arg(long, default_value_t = 50)]
+        simulations: usize,
+        /// Actions.
+        #[arg(long, default_value_t = 2)]
+        actions: usize,
+        /// Searches to time.
+        #[arg(long, default_value_t = 200)]
+        searches: usize,
+        /// Where to write the JSON report.
+        #[arg(long, default_value = "results/bench/told_zero.json")]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -229,6 +247,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 cfg.set(&format!("eval_episodes={n}"))?;
             }
             cfg.apply(&set)?;
+            if cfg.visit_temperature_steps == 0 {
+                // The visit temperature anneals over the whole run unless told otherwise.
+                cfg.visit_temperature_steps = steps;
+            }
             if threads < 1 {
                 bail!("--threads must be at least 1");
             }
@@ -243,6 +265,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, out } } => bench::tdmpc2(&presets, updates, actions, &out),
+        Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, out } } => bench::told_zero(roots, simulations, actions, searches, &out),
     }
 }
 

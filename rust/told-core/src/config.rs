@@ -129,6 +129,8 @@ pub struct Config {
     pub visit_temperature_start: f64,
     /// Visit-count temperature at the end of training (linear in env steps in between).
     pub visit_temperature_end: f64,
+    /// Env steps over which the visit temperature goes from start to end (0: the run's steps).
+    pub visit_temperature_steps: u64,
     /// Gumbel search: the most actions considered at the root.
     pub max_considered_actions: i64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
@@ -195,6 +197,7 @@ impl Default for Config {
             dirichlet_fraction: 0.25,
             visit_temperature_start: 1.0,
             visit_temperature_end: 0.25,
+            visit_temperature_steps: 0,
             max_considered_actions: 16,
             search_teacher: "none".into(),
             teacher_coef: 1.0,

@@ -17,6 +17,7 @@ use crate::config::{Config, Derived};
 use crate::eval::derive_seed;
 use crate::math;
 use crate::optim::Adam;
+use crate::planner::mcts::{self, GumbelConfig, QNorm, SearchConfig, SearchKind};
 use crate::planner::mppi::{Mppi, MppiConfig};
 use crate::world_model::{QParams, QReduce, WorldModel};
 use crate::{Error, Result};
@@ -74,6 +75,8 @@ pub struct TdMpc2 {
     device: Device,
     /// Which agent this is: tdmpc2, told or told-zero.
     kind: AgentKind,
+    /// TOLD-ZERO: the policy target of the last training-env search, stored with its transition.
+    last_search_policy: Option<Vec<f32>>,
 }
 
 /// The three agents one implementation serves.
@@ -127,7 +130,11 @@ impl TdMpc2 {
         );
         let pi_optim = Adam::new(vec![(shallow(model.pi.params()), cfg.lr)], 1e-5);
         let mppi_cfg = MppiConfig::from_config(&cfg, &derived);
-        let buffer = Buffer::new(obs_dim, action_dim, cfg.buffer_size as usize)?;
+        let buffer = if kind == AgentKind::ToldZero {
+            Buffer::with_aux(obs_dim, action_dim, action_dim, cfg.buffer_size as usize)?
+        } else {
+            Buffer::new(obs_dim, action_dim, cfg.buffer_size as usize)?
+        };
         Ok(TdMpc2 {
             mppi_train: Mppi::new(mppi_cfg.clone()),
             mppi_eval: Mppi::new(mppi_cfg),
@@ -148,6 +155,7 @@ impl TdMpc2 {
             action_dim: action_dim as i64,
             device,
             kind,
+            last_search_policy: None,
         })
     }
 
@@ -247,7 +255,18 @@ impl TdMpc2 {
         self.scale += self.cfg.tau * (spread - self.scale);
         let rho_pi = Tensor::from_slice(&rho).to_kind(Kind::Float).to_device(dev);
         let objective = &entropy * (self.cfg.entropy_coef * entropy_scale) + q / self.scale;
-        let pi_loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * rho_pi).mean(Kind::Float);
+        let td_mpc2_loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_pi).mean(Kind::Float);
+        // Search as a teacher (TOLD-ZERO): cross-entropy of pi(.|z_t) to the stored search
+        // policy at the slice's first H steps, rho-weighted; alone or added.
+        let pi_loss = if self.kind == AgentKind::ToldZero && self.cfg.search_teacher != "none" {
+            let target = t(&batch.aux, &[h, b, self.action_dim]);
+            let log_pi = m.pi(&zs.narrow(0, 0, h)).log_pi;
+            let ce = -(target * log_pi).sum_dim_intlist(-1, false, Kind::Float).mean_dim(1, false, Kind::Float);
+            let teacher = (ce * rho_pi.narrow(0, 0, h)).mean(Kind::Float) * self.cfg.teacher_coef;
+            if self.cfg.search_teacher == "replace" { teacher } else { td_mpc2_loss + teacher }
+        } else {
+            td_mpc2_loss
+        };
         let pi_loss_v = pi_loss.double_value(&[]);
         if !pi_loss_v.is_finite() {
             return Err(Error::NonFinite { loss: "policy".into(), value: pi_loss_v, step: self.env_steps });
@@ -289,9 +308,50 @@ impl TdMpc2 {
         })
     }
 
-    /// TOLD-ZERO's actions: a tree search from each observation's latent.
-    fn search_actions(&mut self, _obs: &[&[f32]], _eval: bool) -> Result<Tensor> {
-        Err(Error::Config("told-zero: the tree search is not built yet".into()))
+    /// The tree search's settings for this run.
+    fn search_config(&self) -> SearchConfig {
+        let kind = if self.cfg.search == "gumbel" {
+            SearchKind::Gumbel(GumbelConfig { max_considered: self.cfg.max_considered_actions as usize, ..GumbelConfig::default() })
+        } else {
+            SearchKind::Puct
+        };
+        SearchConfig {
+            num_simulations: self.cfg.simulations as usize,
+            c1: self.cfg.c1,
+            c2: self.cfg.c2,
+            discount: self.derived.discount,
+            dirichlet_alpha: self.cfg.dirichlet_alpha,
+            dirichlet_fraction: self.cfg.dirichlet_fraction,
+            qnorm: QNorm::MinMax,
+            kind,
+        }
+    }
+
+    /// The visit-count temperature at the current env step (linear from start to end).
+    pub fn visit_temperature(&self) -> f64 {
+        let span = self.cfg.visit_temperature_steps.max(1) as f64;
+        let frac = (self.env_steps as f64 / span).min(1.0);
+        self.cfg.visit_temperature_start + frac * (self.cfg.visit_temperature_end - self.cfg.visit_temperature_start)
+    }
+
+    /// TOLD-ZERO's actions: one batched search from every observation's latent; visit counts
+    /// sampled with the scheduled temperature while collecting, the argmax in evaluation.
+    /// Keeps the search policy (the teacher target) of the last training-env search.
+    fn search_actions(&mut self, obs: &[&[f32]], eval: bool) -> Result<Tensor> {
+        let seed = self.reseed();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let o = self.obs_tensor(obs);
+        let cfg = self.search_config();
+        let out = tch::no_grad(|| {
+            let z = self.model.encode(&o);
+            if eval { mcts::search(&self.model, &z, &cfg, None, None) } else { mcts::search(&self.model, &z, &cfg, Some(&mut rng), None) }
+        });
+        let temperature = if eval { 0.0 } else { self.visit_temperature() };
+        let actions = mcts::select_action(&out, temperature, &mut rng);
+        if !eval {
+            self.last_search_policy = Some(out.action_weights[..out.num_actions].iter().map(|&w| w as f32).collect());
+        }
+        Ok(Tensor::from_slice(&actions))
     }
 
     /// Saves the agent's whole state (model, target, optimiser moments, scale, counters,
@@ -383,7 +443,14 @@ impl Agent for TdMpc2 {
                 &one_hot
             }
         };
-        self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated).expect("widths checked at construction");
+        if self.kind == AgentKind::ToldZero {
+            // The search policy of this step (uniform for the seed phase's random actions).
+            let n = self.action_dim as usize;
+            let aux = self.last_search_policy.take().unwrap_or_else(|| vec![1.0 / n as f32; n]);
+            self.buffer.push_with_aux(a, t.reward as f32, t.next_obs, t.terminated, &aux).expect("widths checked at construction");
+        } else {
+            self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated).expect("widths checked at construction");
+        }
         if t.terminated || t.truncated {
             self.episode_open = false;
         }

@@ -5,7 +5,7 @@
 //! step appends the torque with `np.append`, which widens everything to
 //! float64, and the state stays float64 from then on.
 
-use super::{Episode, bad_state, clip, f32_box, pow2};
+use super::{Episode, clip, f32_box, parse_state, pow2, state_of};
 use crate::{Action, Env, Result, Space, Step};
 use std::f64::consts::PI;
 
@@ -145,21 +145,7 @@ impl Acrobot {
 }
 
 impl Env for Acrobot {
-    fn id(&self) -> &str {
-        self.ep.id
-    }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-
-    fn max_episode_steps(&self) -> Option<usize> {
-        Some(self.ep.max_steps())
-    }
+    native_env_accessors!();
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
         let rng = self.ep.reset(seed);
@@ -170,14 +156,9 @@ impl Env for Acrobot {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step> {
-        self.ep.check_reset()?;
-        self.act_space
-            .check_action(action)
-            .map_err(|e| e.for_env(self.ep.id))?;
+        self.ep.check_step(&self.act_space, action)?;
         let (Action::Discrete(a), Some(s)) = (action, self.state) else {
-            return Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            });
+            return Err(self.ep.not_reset());
         };
         let torque = AVAIL_TORQUE[*a];
         let ns = rk4([s[0], s[1], s[2], s[3], torque]);
@@ -191,37 +172,16 @@ impl Env for Acrobot {
         self.state_f32 = false;
         let terminated = Self::terminal(&ns);
         let reward = if terminated { 0.0 } else { -1.0 };
-        let truncated = self.ep.tick();
-        Ok(Step {
-            obs: Self::obs(&ns),
-            reward,
-            terminated,
-            truncated,
-        })
+        Ok(self.ep.step_result(Self::obs(&ns), reward, terminated))
     }
 
     fn state(&self) -> Result<Vec<f64>> {
-        match &self.state {
-            Some(s) => Ok(s.to_vec()),
-            None => Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            }),
-        }
+        state_of(&self.ep, self.state)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        let mut s: [f64; 4] = state
-            .try_into()
-            .map_err(|_| bad_state(self.ep.id, 4, state.len()))?;
-        if self.state_f32 {
-            s = s.map(|x| f64::from(x as f32));
-        }
-        self.state = Some(s);
+        self.state = Some(parse_state(&self.ep, state, self.state_f32)?);
         Ok(())
-    }
-
-    fn backend(&self) -> &'static str {
-        "native"
     }
 }
 

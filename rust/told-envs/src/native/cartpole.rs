@@ -1,7 +1,7 @@
 //! `CartPole-v0` / `CartPole-v1` (gymnasium's `CartPoleEnv`, Euler integrator,
 //! default reward: +1 per step including the terminating one).
 
-use super::{Episode, bad_state, f32_box};
+use super::{Episode, f32_box, parse_state, state_of};
 use crate::{Action, Env, Result, Space, Step};
 
 const GRAVITY: f64 = 9.8;
@@ -83,21 +83,7 @@ impl CartPole {
 }
 
 impl Env for CartPole {
-    fn id(&self) -> &str {
-        self.ep.id
-    }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-
-    fn max_episode_steps(&self) -> Option<usize> {
-        Some(self.ep.max_steps())
-    }
+    native_env_accessors!();
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
         let rng = self.ep.reset(seed);
@@ -109,15 +95,10 @@ impl Env for CartPole {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step> {
-        self.ep.check_reset()?;
-        self.act_space
-            .check_action(action)
-            .map_err(|e| e.for_env(self.ep.id))?;
+        self.ep.check_step(&self.act_space, action)?;
         let (Action::Discrete(a), Some(s)) = (action, self.state) else {
-            // check_action admits only Discrete here, and reset set the state.
-            return Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            });
+            // check_step admits only Discrete here, and reset set the state.
+            return Err(self.ep.not_reset());
         };
         let s = Self::dynamics(s, *a);
         self.state = Some(s);
@@ -138,34 +119,16 @@ impl Env for CartPole {
             self.steps_beyond_terminated = Some(0);
             1.0
         };
-        let truncated = self.ep.tick();
-        Ok(Step {
-            obs: Self::obs(&s),
-            reward,
-            terminated,
-            truncated,
-        })
+        Ok(self.ep.step_result(Self::obs(&s), reward, terminated))
     }
 
     fn state(&self) -> Result<Vec<f64>> {
-        match &self.state {
-            Some(s) => Ok(s.to_vec()),
-            None => Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            }),
-        }
+        state_of(&self.ep, self.state)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        let s: [f64; 4] = state
-            .try_into()
-            .map_err(|_| bad_state(self.ep.id, 4, state.len()))?;
-        self.state = Some(s);
+        self.state = Some(parse_state(&self.ep, state, false)?);
         Ok(())
-    }
-
-    fn backend(&self) -> &'static str {
-        "native"
     }
 }
 

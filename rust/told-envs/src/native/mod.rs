@@ -13,6 +13,33 @@
 //! as it is. Step before reset is [`crate::EnvError::NotReset`], as gymnasium's
 //! `OrderEnforcing` makes it.
 
+/// The `Env` methods that every native env answers alike from its `ep`,
+/// `obs_space` and `act_space` fields: `id`, the spaces, the time limit and
+/// the backend name. Used inside each `impl Env`.
+macro_rules! native_env_accessors {
+    () => {
+        fn id(&self) -> &str {
+            self.ep.id
+        }
+
+        fn observation_space(&self) -> &crate::Space {
+            &self.obs_space
+        }
+
+        fn action_space(&self) -> &crate::Space {
+            &self.act_space
+        }
+
+        fn max_episode_steps(&self) -> Option<usize> {
+            Some(self.ep.max_steps())
+        }
+
+        fn backend(&self) -> &'static str {
+            "native"
+        }
+    };
+}
+
 mod acrobot;
 mod cartpole;
 mod mountain_car;
@@ -24,7 +51,7 @@ pub use cartpole::CartPole;
 pub use mountain_car::{MountainCar, MountainCarContinuous};
 pub use pendulum::Pendulum;
 
-use crate::{EnvError, Result};
+use crate::{Action, EnvError, Result, Space, Step};
 use np_random::Generator;
 
 /// The native ids, in the order `told envs` lists them.
@@ -86,15 +113,28 @@ impl Episode {
         self.rng.get_or_insert_with(|| Generator::np_random(None))
     }
 
+    /// The error for stepping or reading the state before the first reset.
+    pub(crate) fn not_reset(&self) -> EnvError {
+        EnvError::NotReset {
+            env: self.id.to_string(),
+        }
+    }
+
     /// Errors unless reset has been called.
     #[inline]
     pub(crate) fn check_reset(&self) -> Result<()> {
         match self.elapsed {
             Some(_) => Ok(()),
-            None => Err(EnvError::NotReset {
-                env: self.id.to_string(),
-            }),
+            None => Err(self.not_reset()),
         }
+    }
+
+    /// What `step` checks before it moves anything, in this order: that reset
+    /// has been called, then that `action` belongs to `space`.
+    #[inline]
+    pub(crate) fn check_step(&self, space: &Space, action: &Action) -> Result<()> {
+        self.check_reset()?;
+        space.check_action(action).map_err(|e| e.for_env(self.id))
     }
 
     /// `TimeLimit.step`'s bookkeeping after a step: true when truncated.
@@ -108,15 +148,43 @@ impl Episode {
             None => false,
         }
     }
+
+    /// The step's result, after [`Episode::tick`] has said whether it truncates.
+    #[inline]
+    pub(crate) fn step_result(&mut self, obs: Vec<f32>, reward: f64, terminated: bool) -> Step {
+        let truncated = self.tick();
+        Step {
+            obs,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
 }
 
-/// A state of the wrong length.
-pub(crate) fn bad_state(id: &str, expected: usize, got: usize) -> EnvError {
-    EnvError::BadState {
-        env: id.to_string(),
-        expected,
-        got,
-    }
+/// `Env::state`: the state array as a vector, or NotReset before the first reset.
+pub(crate) fn state_of<const N: usize>(ep: &Episode, state: Option<[f64; N]>) -> Result<Vec<f64>> {
+    state.map(|s| s.to_vec()).ok_or_else(|| ep.not_reset())
+}
+
+/// `Env::set_state`'s `np.array(state, dtype=...)` for an `N`-element state:
+/// another length is [`EnvError::BadState`]; with `float32` (the current state
+/// array is float32) every value is rounded to float32.
+pub(crate) fn parse_state<const N: usize>(
+    ep: &Episode,
+    state: &[f64],
+    float32: bool,
+) -> Result<[f64; N]> {
+    let s: [f64; N] = state.try_into().map_err(|_| EnvError::BadState {
+        env: ep.id.to_string(),
+        expected: N,
+        got: state.len(),
+    })?;
+    Ok(if float32 {
+        s.map(|x| f64::from(x as f32))
+    } else {
+        s
+    })
 }
 
 /// A box whose float32 bounds are given per element.

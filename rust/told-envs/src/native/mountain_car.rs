@@ -8,7 +8,7 @@
 //! stays float64. [`Num`] tracks those types so that every operation rounds as
 //! numpy's does.
 
-use super::{Episode, bad_state, clip, f32_box, pow2};
+use super::{Episode, clip, f32_box, parse_state, pow2, state_of};
 use crate::{Action, Env, Result, Space, Step};
 
 const MIN_POSITION: f64 = -1.2;
@@ -76,21 +76,7 @@ impl MountainCar {
 }
 
 impl Env for MountainCar {
-    fn id(&self) -> &str {
-        self.ep.id
-    }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-
-    fn max_episode_steps(&self) -> Option<usize> {
-        Some(self.ep.max_steps())
-    }
+    native_env_accessors!();
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
         let s = initial_state(&mut self.ep, seed);
@@ -99,45 +85,22 @@ impl Env for MountainCar {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step> {
-        self.ep.check_reset()?;
-        self.act_space
-            .check_action(action)
-            .map_err(|e| e.for_env(self.ep.id))?;
+        self.ep.check_step(&self.act_space, action)?;
         let (Action::Discrete(a), Some(s)) = (action, self.state) else {
-            return Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            });
+            return Err(self.ep.not_reset());
         };
         let (s, terminated) = Self::dynamics(s, *a);
         self.state = Some(s);
-        let truncated = self.ep.tick();
-        Ok(Step {
-            obs: obs(&s),
-            reward: -1.0,
-            terminated,
-            truncated,
-        })
+        Ok(self.ep.step_result(obs(&s), -1.0, terminated))
     }
 
     fn state(&self) -> Result<Vec<f64>> {
-        match &self.state {
-            Some(s) => Ok(s.to_vec()),
-            None => Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            }),
-        }
+        state_of(&self.ep, self.state)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        let s: [f64; 2] = state
-            .try_into()
-            .map_err(|_| bad_state(self.ep.id, 2, state.len()))?;
-        self.state = Some(s);
+        self.state = Some(parse_state(&self.ep, state, false)?);
         Ok(())
-    }
-
-    fn backend(&self) -> &'static str {
-        "native"
     }
 }
 
@@ -301,21 +264,7 @@ impl MountainCarContinuous {
 }
 
 impl Env for MountainCarContinuous {
-    fn id(&self) -> &str {
-        self.ep.id
-    }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-
-    fn max_episode_steps(&self) -> Option<usize> {
-        Some(self.ep.max_steps())
-    }
+    native_env_accessors!();
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
         let s = initial_state(&mut self.ep, seed);
@@ -325,49 +274,23 @@ impl Env for MountainCarContinuous {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step> {
-        self.ep.check_reset()?;
-        self.act_space
-            .check_action(action)
-            .map_err(|e| e.for_env(self.ep.id))?;
+        self.ep.check_step(&self.act_space, action)?;
         let (Action::Continuous(a), Some(s)) = (action, self.state) else {
-            return Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            });
+            return Err(self.ep.not_reset());
         };
         let (ns, terminated, reward) = Self::dynamics(s, self.state_f32, a[0]);
         self.state = Some(ns.map(f64::from));
         self.state_f32 = true;
-        let truncated = self.ep.tick();
-        Ok(Step {
-            obs: ns.to_vec(),
-            reward,
-            terminated,
-            truncated,
-        })
+        Ok(self.ep.step_result(ns.to_vec(), reward, terminated))
     }
 
     fn state(&self) -> Result<Vec<f64>> {
-        match &self.state {
-            Some(s) => Ok(s.to_vec()),
-            None => Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            }),
-        }
+        state_of(&self.ep, self.state)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        let mut s: [f64; 2] = state
-            .try_into()
-            .map_err(|_| bad_state(self.ep.id, 2, state.len()))?;
-        if self.state_f32 {
-            s = s.map(|x| f64::from(x as f32));
-        }
-        self.state = Some(s);
+        self.state = Some(parse_state(&self.ep, state, self.state_f32)?);
         Ok(())
-    }
-
-    fn backend(&self) -> &'static str {
-        "native"
     }
 }
 

@@ -5,7 +5,7 @@
 //! meets it becomes float32: `0.001 * (u ** 2)` and `3.0 * u` are float32
 //! products (with `u ** 2` as `powf`), which join the float64 terms afterwards.
 
-use super::{Episode, bad_state, clip, f32_box, pow2, pow2_f32, py_mod};
+use super::{Episode, clip, f32_box, parse_state, pow2, pow2_f32, py_mod, state_of};
 use crate::{Action, Env, Result, Space, Step};
 use std::f64::consts::PI;
 
@@ -72,21 +72,7 @@ impl Pendulum {
 }
 
 impl Env for Pendulum {
-    fn id(&self) -> &str {
-        self.ep.id
-    }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-
-    fn max_episode_steps(&self) -> Option<usize> {
-        Some(self.ep.max_steps())
-    }
+    native_env_accessors!();
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
         let rng = self.ep.reset(seed);
@@ -99,45 +85,22 @@ impl Env for Pendulum {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step> {
-        self.ep.check_reset()?;
-        self.act_space
-            .check_action(action)
-            .map_err(|e| e.for_env(self.ep.id))?;
+        self.ep.check_step(&self.act_space, action)?;
         let (Action::Continuous(u), Some(s)) = (action, self.state) else {
-            return Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            });
+            return Err(self.ep.not_reset());
         };
         let (s, reward) = Self::dynamics(s, u[0]);
         self.state = Some(s);
-        let truncated = self.ep.tick();
-        Ok(Step {
-            obs: Self::obs(&s),
-            reward,
-            terminated: false,
-            truncated,
-        })
+        Ok(self.ep.step_result(Self::obs(&s), reward, false))
     }
 
     fn state(&self) -> Result<Vec<f64>> {
-        match &self.state {
-            Some(s) => Ok(s.to_vec()),
-            None => Err(crate::EnvError::NotReset {
-                env: self.ep.id.to_string(),
-            }),
-        }
+        state_of(&self.ep, self.state)
     }
 
     fn set_state(&mut self, state: &[f64]) -> Result<()> {
-        let s: [f64; 2] = state
-            .try_into()
-            .map_err(|_| bad_state(self.ep.id, 2, state.len()))?;
-        self.state = Some(s);
+        self.state = Some(parse_state(&self.ep, state, false)?);
         Ok(())
-    }
-
-    fn backend(&self) -> &'static str {
-        "native"
     }
 }
 

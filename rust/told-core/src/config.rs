@@ -134,7 +134,9 @@ pub struct Config {
     /// Gumbel search: the most actions considered at the root.
     pub max_considered_actions: i64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
-    /// to the search policy instead), or "add" (both).
+    /// to the search policy instead, MuZero's way; the default: on CartPole-v0 the policy loss
+    /// alone collapsed the prior to one action, eval 9.8 at 1,000 steps, against 113.8 at 500
+    /// with the teacher), or "add" (both).
     pub search_teacher: String,
     /// Weight of the search-teacher cross-entropy.
     pub teacher_coef: f64,
@@ -199,7 +201,7 @@ impl Default for Config {
             visit_temperature_end: 0.25,
             visit_temperature_steps: 0,
             max_considered_actions: 16,
-            search_teacher: "none".into(),
+            search_teacher: "replace".into(),
             teacher_coef: 1.0,
         }
     }
@@ -215,6 +217,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
     ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
+    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1"),
 ];
 
 impl Config {
@@ -240,6 +243,11 @@ impl Config {
                 c.num_elites = 16;
                 c.num_pi_trajs = 8;
                 c.iterations = 4;
+            }
+            "zero" => {
+                c = Config::preset("cpu")?;
+                c.seed_steps = Some(250);
+                c.tau = 0.1;
             }
             _ => {
                 let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();

@@ -1,0 +1,85 @@
+"""Summarises run folders <root>/<variant>/seed_<N>/eval.csv as a Markdown report.
+
+For each variant and seed: the first env step whose eval return reaches --threshold, the
+first step from which the return is "held" (at least --hold of the later evaluations stay at
+or above the threshold), the final and best eval returns, and wall time; then the mean curve
+over seeds. Reads only the result files (run.json, eval.csv).
+
+    python scripts/summarize_runs.py results/tdmpc2_pendulum --threshold -200 --title "..."
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+from pathlib import Path
+
+
+def read_eval(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def first_reach(rows: list[dict[str, float]], threshold: float) -> float | None:
+    return next((r["step"] for r in rows if r["reward"] >= threshold), None)
+
+
+def first_held(rows: list[dict[str, float]], threshold: float, hold: float) -> float | None:
+    for i, r in enumerate(rows):
+        if r["reward"] < threshold:
+            continue
+        later = rows[i:]
+        if sum(x["reward"] >= threshold for x in later) >= hold * len(later):
+            return r["step"]
+    return None
+
+
+def fmt(x: float | None) -> str:
+    return "never" if x is None else f"{x:,.0f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--threshold", type=float, required=True)
+    ap.add_argument("--hold", type=float, default=0.9, help="fraction of later evaluations at or above the threshold")
+    ap.add_argument("--title", default=None)
+    args = ap.parse_args()
+
+    print(f"# {args.title or args.root.name}\n")
+    print(f"Threshold {args.threshold:g}; 'held' = the first evaluation at or above it after which "
+          f"at least {args.hold:.0%} of the evaluations stay at or above it.\n")
+    print("| variant | seed | status | first >= threshold | held from | final | best | wall s |")
+    print("|---|---|---|---|---|---|---|---|")
+    curves: dict[str, dict[float, list[float]]] = {}
+    for variant in sorted(p for p in args.root.iterdir() if p.is_dir()):
+        for run in sorted(variant.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
+            if not (run / "eval.csv").exists():
+                continue
+            head = json.loads((run / "run.json").read_text())
+            rows = read_eval(run / "eval.csv")
+            if not rows:
+                continue
+            status = head.get("status", "?")
+            print(f"| {variant.name} | {head.get('seed')} | {status} | {fmt(first_reach(rows, args.threshold))} | "
+                  f"{fmt(first_held(rows, args.threshold, args.hold))} | {rows[-1]['reward']:.1f} | "
+                  f"{max(r['reward'] for r in rows):.1f} | {rows[-1]['wall_s']:.0f} |")
+            for r in rows:
+                curves.setdefault(variant.name, {}).setdefault(r["step"], []).append(r["reward"])
+    print("\n## Mean eval return over seeds\n")
+    variants = sorted(curves)
+    steps = sorted({s for c in curves.values() for s in c})
+    print("| step | " + " | ".join(variants) + " |")
+    print("|---|" + "---|" * len(variants))
+    for s in steps:
+        cells = []
+        for v in variants:
+            vals = curves[v].get(s, [])
+            cells.append(f"{statistics.fmean(vals):.1f} (n={len(vals)})" if vals else "")
+        print(f"| {s:,.0f} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

@@ -93,12 +93,13 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
 /// `told bench tdmpc2`: updates per second and milliseconds per action (MPPI and policy
 /// alone) for model sizes 1 and 5 and the CPU preset, on Pendulum-sized inputs, with the
 /// machine's 512-wide fp32 matmul rate measured in the same run.
-pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, out: &Path) -> anyhow::Result<()> {
+pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, out: &Path) -> anyhow::Result<()> {
     use told_core::agent::{Agent, TdMpc2, Transition};
     use told_core::config::Config;
     tch::set_num_threads(1);
     let gflops = matmul_gflops();
     eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
+    tch::set_num_threads(threads.max(1));
     let mut rows = Vec::new();
     for preset in presets {
         let mut cfg = Config::preset(preset)?;
@@ -129,15 +130,25 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, out: &Path) ->
         agent.cfg.mpc = false;
         let pol = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions * 10)?;
         eprintln!("preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms  policy action {:>6.2} ms", agent.model.num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, pol * 1e3);
+        // Each figure also in units of one 512x512x512 fp32 matmul at the rate measured above,
+        // which compares across machines (the official code's figures were taken at ~50 GFLOP/s).
+        let unit_ms = 2.0 * 512f64.powi(3) / (gflops * 1e9) * 1e3;
         rows.push(json!({
             "preset": preset, "model_size": cfg.model_size, "num_params": agent.model.num_params(),
             "update_ms": upd * 1e3, "updates_per_s": 1.0 / upd, "mppi_action_ms": mppi * 1e3, "policy_action_ms": pol * 1e3,
+            "update_in_matmul_units": upd * 1e3 / unit_ms, "mppi_action_in_matmul_units": mppi * 1e3 / unit_ms,
             "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size,
         }));
     }
     let report = json!({
-        "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU, 1 libtorch thread",
+        "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU",
+        "threads": threads, "omp_wait_policy": std::env::var("OMP_WAIT_POLICY").ok(),
         "matmul_512_gflops": gflops, "updates_timed": updates, "actions_timed": actions,
+        "official_pytorch_single_thread": {
+            "note": "nicklashansen/tdmpc2 measured on this machine type, one thread (issue text); ~50 GFLOP/s matmul, so one unit = 5.37 ms",
+            "size_1": {"update_ms": 230, "mppi_action_ms": 330, "update_in_matmul_units": 42.8, "mppi_action_in_matmul_units": 61.4},
+            "size_5": {"update_ms": 840, "mppi_action_ms": 860, "update_in_matmul_units": 156.4, "mppi_action_in_matmul_units": 160.1},
+        },
         "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
         "time": told_core::results::now_rfc3339(), "results": rows,
     });

@@ -147,6 +147,9 @@ enum BenchWhat {
         /// MPPI actions to time per preset (policy actions: 10x as many).
         #[arg(long, default_value_t = 20)]
         actions: usize,
+        /// libtorch intra-op threads.
+        #[arg(long, default_value_t = 1)]
+        threads: i32,
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/tdmpc2.json")]
         out: PathBuf,
@@ -264,7 +267,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { checkpoint, episodes, seed, device } => eval_cmd(&checkpoint, episodes, seed, &device),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
-        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, out } } => bench::tdmpc2(&presets, updates, actions, &out),
+        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, out } } => bench::tdmpc2(&presets, updates, actions, threads, &out),
         Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, out } } => bench::told_zero(roots, simulations, actions, searches, &out),
     }
 }

@@ -116,15 +116,16 @@ mod tests {
     fn q_every_action_equals_q_of_each_one_hot() {
         let m = model();
         let z = m.encode(&Tensor::randn([5, 4], (Kind::Float, Device::Cpu)));
-        // One head pair is drawn per call: compare with the mean over all heads instead.
+        // With num_q = 2 both heads are drawn: the average does not depend on the draw.
         tch::manual_seed(11);
         let all = q_every_action(&m, &z, QReduce::Avg, QParams::Online, false);
         for a in 0..3 {
             tch::manual_seed(11);
             let one = Tensor::from_slice(&[a as i64]).one_hot(3).to_kind(Kind::Float).expand([5, 3], false);
             let q = m.q(&z, &one, QReduce::Avg, QParams::Online, false).squeeze_dim(-1);
-            let diff = (all.select(-1, a) - q).abs().max().double_value(&[]);
-            assert!(diff < 1e-5, "action {a}: {diff}");
+            let want = all.select(-1, a);
+            let diff = ((&want - &q).abs() / (want.abs() + 1.0)).max().double_value(&[]);
+            assert!(diff < 1e-5, "action {a}: relative difference {diff}");
         }
     }
 

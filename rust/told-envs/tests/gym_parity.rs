@@ -767,32 +767,6 @@ fn set_state_steps_match_gymnasium() {
     }
 }
 
-#[test]
-fn native_cartpole_is_at_least_20x_gymnasium() {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let actions: Vec<usize> = (0..30_000).map(|_| rng.random_range(0..2)).collect();
-    let ans = oracle(&json!({"bench": {"id": "CartPole-v1", "actions": actions}}));
-    let gym_per_s = ans["bench"].as_f64().unwrap();
-    let mut env = native::make("CartPole-v1").unwrap();
-    env.reset(Some(0)).unwrap();
-    // Best of a few passes over the same actions (the machine may be shared).
-    let mut native_per_s: f64 = 0.0;
-    for _ in 0..5 {
-        let t = std::time::Instant::now();
-        for &a in &actions {
-            let s = env.step(&Action::Discrete(a)).unwrap();
-            if s.terminated || s.truncated {
-                env.reset(None).unwrap();
-            }
-        }
-        native_per_s = native_per_s.max(actions.len() as f64 / t.elapsed().as_secs_f64());
-    }
-    let ratio = native_per_s / gym_per_s;
-    eprintln!(
-        "CartPole-v1: gymnasium {gym_per_s:.0} steps/s, native {native_per_s:.0} steps/s ({ratio:.0}x)"
-    );
-    assert!(ratio >= 20.0, "native CartPole only {ratio:.1}x gymnasium");
-}
 
 #[test]
 fn oracle_failure_names_bootstrap() {

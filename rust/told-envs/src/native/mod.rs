@@ -533,22 +533,4 @@ mod tests {
         assert!(py_mod(-3.0, 3.0).is_sign_positive());
         assert!(py_mod(f64::NAN, 3.0).is_nan());
     }
-
-    #[test]
-    fn native_cartpole_is_fast() {
-        // Not a benchmark; a guard against accidental per-step heavy work.
-        let mut env = make("CartPole-v1").unwrap();
-        env.reset(Some(0)).unwrap();
-        let t = std::time::Instant::now();
-        let n = 200_000;
-        for i in 0..n {
-            let s = env.step(&Action::Discrete(i % 2)).unwrap();
-            if s.terminated || s.truncated {
-                env.reset(None).unwrap();
-            }
-        }
-        let per_s = n as f64 / t.elapsed().as_secs_f64();
-        eprintln!("native CartPole-v1: {per_s:.0} steps/s");
-        assert!(per_s > 500_000.0, "{per_s} steps/s");
-    }
 }

@@ -1,0 +1,74 @@
+"""Plots run folders <root>/<variant>/seed_<N>/eval.csv: the mean eval return over seeds with a
+95% bootstrap confidence band, one line per variant, and reference curves (CSV files with a step
+column and a return column) drawn beside them and labelled as such.
+
+    python scripts/plot_runs.py results/tdmpc2_pendulum --out results/tdmpc2_pendulum/curves.png \\
+        --ref "paper, MPPI=../shared/reference/told_zero_paper/tdmpc2_pendulum_mppi.csv" \\
+        --title "TD-MPC2, Pendulum-v1"
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def read_curve(path: Path, step_col: str | None = None, value_col: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    cols = list(rows[0].keys())
+    sc = step_col or next(c for c in cols if c.lower() == "step")
+    vc = value_col or next(c for c in cols if c != sc and c.lower() in ("reward", "episode_reward", "return"))
+    return np.array([float(r[sc]) for r in rows]), np.array([float(r[vc]) for r in rows])
+
+
+def bootstrap_band(values: np.ndarray, rng: np.random.Generator, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """95% percentile bootstrap CI of the mean over seeds (axis 0), per step."""
+    idx = rng.integers(0, values.shape[0], size=(n, values.shape[0]))
+    means = values[idx].mean(axis=1)
+    return np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--ref", action="append", default=[], help="LABEL=PATH of a reference CSV (repeatable)")
+    ap.add_argument("--title", default="")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for variant in sorted(p for p in args.root.iterdir() if p.is_dir()):
+        curves = [read_curve(run / "eval.csv") for run in sorted(variant.glob("seed_*")) if (run / "eval.csv").exists()]
+        if not curves:
+            continue
+        n = min(len(s) for s, _ in curves)
+        steps = curves[0][0][:n]
+        vals = np.stack([v[:n] for _, v in curves])
+        lo, hi = bootstrap_band(vals, rng)
+        line, = ax.plot(steps, vals.mean(axis=0), label=f"ours: {variant.name} ({len(curves)} seeds)")
+        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+    for spec in args.ref:
+        label, path = spec.split("=", 1)
+        s, v = read_curve(Path(path))
+        ax.plot(s, v, linestyle="--", linewidth=1, label=f"{label} (reference, 1 seed)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("eval return")
+    ax.set_title(args.title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

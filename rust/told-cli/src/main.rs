@@ -17,7 +17,12 @@ use told_envs::{Action, Env, EnvOptions};
 
 /// Model-based RL with planning: TD-MPC2, TOLD and TOLD-ZERO on gymnasium-exact tasks.
 #[derive(Parser)]
-#[command(name = "told", version, about, long_about = None)]
+#[command(
+    name = "told",
+    version,
+    about = "Model-based RL with planning: TD-MPC2 (MPPI), TOLD and TOLD-ZERO (tree search) on gymnasium-exact tasks",
+    long_about = None
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -53,7 +58,7 @@ enum Command {
     },
     /// Train an agent and write a run folder (run.json, eval.csv, train.jsonl).
     Train {
-        /// The algorithm. (`random`: the random-policy baseline.)
+        /// The algorithm.
         #[arg(long, value_enum)]
         algo: Algo,
         /// Env id (`told envs`), `gym:<gymnasium id>` or `dmc:<domain>-<task>`.

@@ -183,7 +183,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
     tch::set_num_threads(1);
     let mut rows = Vec::new();
     for (name, kind) in [("puct", SearchKind::Puct), ("gumbel", SearchKind::Gumbel(Default::default()))] {
-        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, kind.clone());
+        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, kind);
         let mut cfg = Config::preset("1")?;
         cfg.apply(&["enc_dim=128", "mlp_dim=128", "latent_dim=128"])?;
         let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);

@@ -364,7 +364,10 @@ struct RunSpec {
 }
 
 /// The training env (actions in [-1, 1] for continuous tasks) and its evaluation copies.
-fn make_envs(id: &str, opts: &EnvOptions, n_eval: usize) -> anyhow::Result<(Box<dyn Env>, Vec<Box<dyn Env>>)> {
+/// A training env and its evaluation copies.
+type Envs = (Box<dyn Env>, Vec<Box<dyn Env>>);
+
+fn make_envs(id: &str, opts: &EnvOptions, n_eval: usize) -> anyhow::Result<Envs> {
     let unit = |e: Box<dyn Env>| -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(told_envs::UnitActions::new(e)?)) };
     let env = unit(make(id, opts)?)?;
     let evals = (0..n_eval).map(|_| unit(make(id, opts)?)).collect::<anyhow::Result<Vec<_>>>()?;

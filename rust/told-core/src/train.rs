@@ -154,7 +154,7 @@ pub fn train(
     let mut obs = env.reset(Some(train_seed(opts.seed, state.episode)))?;
     let mut t0 = true;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
-    let mut next_ckpt = if opts.checkpoint_every > 0 { (state.step / opts.checkpoint_every + 1) * opts.checkpoint_every } else { u64::MAX };
+    let mut next_ckpt = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
     while state.step < opts.steps {
         let step = state.step + 1;
         let action = agent.act(&[obs.as_slice()], &[t0], false)?.pop().expect("one action per observation");
@@ -179,7 +179,7 @@ pub fn train(
         } else {
             obs = out.obs;
         }
-        if step % opts.eval_every == 0 || step == opts.steps {
+        if step.is_multiple_of(opts.eval_every) || step == opts.steps {
             eval_at(agent, step, &mut state, writer, progress)?;
         }
         if episode_end {

@@ -365,7 +365,7 @@ impl TdMpc2 {
             named.extend(v.iter().enumerate().map(|(i, t)| (format!("{prefix}.v.{i}"), t.shallow_clone())));
         }
         Tensor::save_multi(&named, dir.join("model.ot"))?;
-        self.buffer.save(&dir.join("buffer.bin"))?;
+        self.buffer.save(dir.join("buffer.bin"))?;
         let meta = json!({
             "scale": self.scale, "updates": self.updates, "draws": self.draws,
             "update_credit": self.update_credit, "env_steps": self.env_steps,
@@ -390,7 +390,7 @@ impl TdMpc2 {
             let (m, v) = collect("m").zip(collect("v")).ok_or_else(|| Error::Config(format!("checkpoint lacks the {prefix} moments")))?;
             opt.load_state(&m, &v, meta[step_key].as_i64().unwrap_or(0));
         }
-        self.buffer = Buffer::load(&dir.join("buffer.bin"))?;
+        self.buffer = Buffer::load(dir.join("buffer.bin"))?;
         self.scale = meta["scale"].as_f64().unwrap_or(1.0);
         self.updates = meta["updates"].as_u64().unwrap_or(0);
         self.draws = meta["draws"].as_u64().unwrap_or(0);
@@ -473,7 +473,7 @@ impl Agent for TdMpc2 {
         let mut last = None;
         for _ in 0..n {
             let info = self.update_once()?;
-            if self.updates % self.cfg.log_every == 0 {
+            if self.updates.is_multiple_of(self.cfg.log_every) {
                 let mut v = info.json();
                 v["updates"] = json!(self.updates);
                 last = Some(v);

@@ -121,7 +121,7 @@ mod tests {
         let all = q_every_action(&m, &z, QReduce::Avg, QParams::Online, false);
         for a in 0..3 {
             tch::manual_seed(11);
-            let one = Tensor::from_slice(&[a as i64]).one_hot(3).to_kind(Kind::Float).expand([5, 3], false);
+            let one = Tensor::from_slice(&[a]).one_hot(3).to_kind(Kind::Float).expand([5, 3], false);
             let q = m.q(&z, &one, QReduce::Avg, QParams::Online, false).squeeze_dim(-1);
             let want = all.select(-1, a);
             let diff = ((&want - &q).abs() / (want.abs() + 1.0)).max().double_value(&[]);

@@ -79,15 +79,9 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
     let report = json!({
         "benchmark": "env steps per second, random actions, one thread, native Rust vs gymnasium.make (with its default wrappers)",
         "steps_native": steps, "steps_gymnasium": steps.min(50_000),
-        "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
-        "time": told_core::results::now_rfc3339(), "results": rows,
+        "results": rows,
     });
-    if let Some(dir) = out.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    told_core::results::write_atomic(out, serde_json::to_string_pretty(&report)?.as_bytes())?;
-    eprintln!("wrote {}", out.display());
-    Ok(())
+    write_report(out, report)
 }
 
 /// `told bench tdmpc2`: updates per second and milliseconds per action (MPPI and policy
@@ -149,15 +143,9 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
             "size_1": {"update_ms": 230, "mppi_action_ms": 330, "update_in_matmul_units": 42.8, "mppi_action_in_matmul_units": 61.4},
             "size_5": {"update_ms": 840, "mppi_action_ms": 860, "update_in_matmul_units": 156.4, "mppi_action_in_matmul_units": 160.1},
         },
-        "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
-        "time": told_core::results::now_rfc3339(), "results": rows,
+        "results": rows,
     });
-    if let Some(dir) = out.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    told_core::results::write_atomic(out, serde_json::to_string_pretty(&report)?.as_bytes())?;
-    eprintln!("wrote {}", out.display());
-    Ok(())
+    write_report(out, report)
 }
 
 /// GFLOP/s of a 512x512 by 512x512 fp32 matmul on the current libtorch thread setting.
@@ -206,9 +194,16 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",
         "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
         "lightzero_reference": {"tree_ops_sims_per_s": 780000, "with_latent128_mlp_torch_sims_per_s": 15000, "note": "LightZero's compiled C++ tree, measured on this machine (issue text)"},
-        "machine": told_core::results::machine_info(), "git_revision": told_core::results::git_revision(),
-        "time": told_core::results::now_rfc3339(), "results": rows,
+        "results": rows,
     });
+    write_report(out, report)
+}
+
+/// Writes a benchmark report (with the machine, git revision and time added) atomically.
+fn write_report(out: &Path, mut report: Value) -> anyhow::Result<()> {
+    report["machine"] = told_core::results::machine_info();
+    report["git_revision"] = json!(told_core::results::git_revision());
+    report["time"] = json!(told_core::results::now_rfc3339());
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir)?;
     }

@@ -73,8 +73,8 @@ enum Command {
         /// Config preset (`told presets` lists them); `--set` overrides apply on top.
         #[arg(long, default_value = "tdmpc2")]
         preset: String,
-        /// Override a config key, e.g. `--set mpc=false --set horizon=5` (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
+        /// Override config keys, e.g. `--set mpc=false horizon=5` or `--set mpc=false --set horizon=5`.
+        #[arg(long = "set", value_name = "KEY=VALUE", num_args = 1..)]
         set: Vec<String>,
         /// Evaluate every this many env steps (the config key eval_every).
         #[arg(long)]

@@ -8,8 +8,7 @@ Request:
   {"spaces": [id, ...],
    "fresh":  [{"id": id, "seed": int}, ...],          # gymnasium.make(id).reset(seed=seed)
    "runs":   [{"id": id, "seed": int | null, "extra_after_end": int,
-               "steps": [{"a": int | [float, ...], "s": [float, ...] (optional)}, ...]}, ...],
-   "bench":  {"id": id, "actions": [...]}}                # optional: gymnasium's steps/s
+               "steps": [{"a": int | [float, ...], "s": [float, ...] (optional)}, ...]}, ...]}
 
 A run uses one env per id, kept across runs (so a run with seed null continues
 that env's generator): reset(seed=seed); then for each step: if "s" is given,
@@ -19,15 +18,13 @@ takes extra_after_end more steps, then reset() (no seed).
 
 Answer:
   {"versions": {...}, "spaces": {id: {...}}, "fresh": [{"obs", "state"}],
-   "runs": [[{"k": "reset", "obs", "state"} | {"k": "step", "obs", "r", "term", "trunc", "state"}]],
-   "bench": steps/s (when asked)}
+   "runs": [[{"k": "reset", "obs", "state"} | {"k": "step", "obs", "r", "term", "trunc", "state"}]]}
 
 Exits with status 3 (and a message on stderr) when gymnasium or numpy is missing.
 """
 
 import json
 import sys
-import time
 import warnings
 
 try:
@@ -69,21 +66,6 @@ def describe(space):
         "low": bits(space.low),
         "high": bits(space.high),
     }
-
-
-def steps_per_second(env_id, actions):
-    """gymnasium.make(env_id) stepped through `actions` (reset at episode ends), timed."""
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    actions = [action_of(env, a) for a in actions]
-    t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    dt = time.perf_counter() - t0
-    env.close()
-    return len(actions) / dt
 
 
 def main():
@@ -142,9 +124,6 @@ def main():
                 else:
                     pending -= 1
         out["runs"].append(recs)
-    bench = req.get("bench")
-    if bench:
-        out["bench"] = steps_per_second(bench["id"], bench["actions"])
     json.dump(out, sys.stdout, separators=(",", ":"))
 
 

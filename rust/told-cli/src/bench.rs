@@ -29,12 +29,6 @@ for env_id in ids:
 print(json.dumps(out))
 "#;
 
-fn python_exe(python: Option<PathBuf>) -> PathBuf {
-    python.unwrap_or_else(|| match std::env::var_os("VIRTUAL_ENV") {
-        Some(v) => Path::new(&v).join("bin/python"),
-        None => PathBuf::from("python3"),
-    })
-}
 
 pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<()> {
     if steps == 0 {
@@ -58,7 +52,7 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
         eprintln!("native    {id:<26} {rate:>12.0} steps/s");
         native.insert(id.to_string(), json!(rate));
     }
-    let py = python_exe(python);
+    let py = python.unwrap_or_else(told_envs::oracle::project_python);
     eprintln!("gymnasium (timing with {}) ...", py.display());
     let output = std::process::Command::new(&py)
         .args(["-c", GYM_TIMER, &serde_json::to_string(&ids)?, &steps.min(50_000).to_string()])

@@ -137,7 +137,7 @@ enum BenchWhat {
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/envs.json")]
         out: PathBuf,
-        /// Python with gymnasium (default: $VIRTUAL_ENV/bin/python, else python3).
+        /// Python with gymnasium (default: $TOLD_VENV/bin/python, else $VIRTUAL_ENV/bin/python, else python3).
         #[arg(long)]
         python: Option<PathBuf>,
     },

@@ -18,50 +18,21 @@
 //! tests fail, naming `scripts/bootstrap.sh`.
 
 use serde_json::{Value, json};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use tch::Tensor;
 use told_core::planner::mcts::{GumbelConfig, QNorm, SearchConfig, SearchKind, SearchOutput, TableModel, search};
 
 const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scripts/bootstrap.sh --env)\"` \
      (or set TOLD_VENV to a virtual environment with jax and mctx)";
 
-fn python() -> PathBuf {
-    for var in ["TOLD_VENV", "VIRTUAL_ENV"] {
-        if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
-            return Path::new(&v).join("bin").join("python");
-        }
-    }
-    PathBuf::from("python3")
-}
 
 fn run_oracle_with(py: &Path, flags: &[&str], req: &Value) -> Result<Value, String> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/mctx_oracle.py");
-    let mut child = Command::new(py)
-        .args(flags)
-        .arg(&script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("cannot start Python `{}` ({e}); {BOOTSTRAP_HINT}", py.display()))?;
-    let body = serde_json::to_vec(req).map_err(|e| e.to_string())?;
-    let mut stdin = child.stdin.take().ok_or("no stdin")?;
-    let writer = std::thread::spawn(move || stdin.write_all(&body));
-    let out = child.wait_with_output().map_err(|e| format!("mctx oracle: {e}"))?;
-    let _ = writer.join();
-    if !out.status.success() {
-        return Err(format!(
-            "the mctx oracle `{} {}` failed ({}):\n{}\n{BOOTSTRAP_HINT}",
-            py.display(),
-            script.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("mctx oracle answer is not JSON ({e}); stderr:\n{}", String::from_utf8_lossy(&out.stderr)))
+    told_envs::oracle::run_json(py, flags, &script, req, "mctx oracle", BOOTSTRAP_HINT)
+}
+
+fn python() -> PathBuf {
+    told_envs::oracle::project_python()
 }
 
 /// One golden case: the tables, the roots and the search settings.

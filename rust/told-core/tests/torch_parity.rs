@@ -18,9 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde_json::{Value, json};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 use told_core::layers::{self, Act, Mlp};
@@ -38,14 +36,6 @@ const TDMPC2_BINS: Bins = Bins {
 // ---------------------------------------------------------------------------
 // The oracle process.
 
-fn python() -> PathBuf {
-    for var in ["TOLD_VENV", "VIRTUAL_ENV"] {
-        if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
-            return Path::new(&v).join("bin").join("python");
-        }
-    }
-    PathBuf::from("python3")
-}
 
 fn oracle_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/torch_oracle.py")
@@ -53,43 +43,11 @@ fn oracle_script() -> PathBuf {
 
 /// Runs the oracle on `req` with the interpreter `py` (and interpreter flags `flags`).
 fn run_oracle_with(py: &Path, flags: &[&str], req: &Value) -> Result<Value, String> {
-    let script = oracle_script();
-    let mut child = Command::new(py)
-        .args(flags)
-        .arg(&script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| {
-            format!(
-                "cannot start Python `{}` ({e}); {BOOTSTRAP_HINT}",
-                py.display()
-            )
-        })?;
-    let body = serde_json::to_vec(req).map_err(|e| e.to_string())?;
-    let mut stdin = child.stdin.take().ok_or("no stdin")?;
-    // Write from a thread so that a large answer cannot deadlock against a large request.
-    let writer = std::thread::spawn(move || stdin.write_all(&body));
-    let out = child
-        .wait_with_output()
-        .map_err(|e| format!("oracle: {e}"))?;
-    let _ = writer.join();
-    if !out.status.success() {
-        return Err(format!(
-            "the torch oracle `{} {}` failed ({}):\n{}\n{BOOTSTRAP_HINT}",
-            py.display(),
-            script.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| {
-        format!(
-            "oracle answer is not JSON ({e}); stderr:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
+    told_envs::oracle::run_json(py, flags, &oracle_script(), req, "torch oracle", BOOTSTRAP_HINT)
+}
+
+fn python() -> PathBuf {
+    told_envs::oracle::project_python()
 }
 
 fn oracle(req: &Value) -> Value {

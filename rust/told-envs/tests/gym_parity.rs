@@ -15,9 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 use std::collections::HashMap;
 use std::f64::consts::PI;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+
 use told_envs::{Action, Env, Space, native};
 
 const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scripts/bootstrap.sh --env)\"` \
@@ -26,14 +25,6 @@ const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scri
 // ---------------------------------------------------------------------------
 // The oracle process.
 
-fn python() -> PathBuf {
-    for var in ["TOLD_VENV", "VIRTUAL_ENV"] {
-        if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
-            return Path::new(&v).join("bin").join("python");
-        }
-    }
-    PathBuf::from("python3")
-}
 
 fn oracle_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/gym_parity_oracle.py")
@@ -41,42 +32,7 @@ fn oracle_script() -> PathBuf {
 
 /// Runs the oracle on `req` with the interpreter `py`.
 fn run_oracle_with(py: &Path, req: &Value) -> Result<Value, String> {
-    let script = oracle_script();
-    let mut child = Command::new(py)
-        .arg(&script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| {
-            format!(
-                "cannot start Python `{}` ({e}); {BOOTSTRAP_HINT}",
-                py.display()
-            )
-        })?;
-    let body = serde_json::to_vec(req).map_err(|e| e.to_string())?;
-    let mut stdin = child.stdin.take().ok_or("no stdin")?;
-    // Write from a thread so that a large answer cannot deadlock against a large request.
-    let writer = std::thread::spawn(move || stdin.write_all(&body));
-    let out = child
-        .wait_with_output()
-        .map_err(|e| format!("oracle: {e}"))?;
-    let _ = writer.join();
-    if !out.status.success() {
-        return Err(format!(
-            "the gymnasium oracle `{} {}` failed ({}):\n{}\n{BOOTSTRAP_HINT}",
-            py.display(),
-            script.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    let v: Value = serde_json::from_slice(&out.stdout).map_err(|e| {
-        format!(
-            "oracle answer is not JSON ({e}); stderr:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })?;
+    let v = told_envs::oracle::run_json(py, &[], &oracle_script(), req, "gymnasium oracle", BOOTSTRAP_HINT)?;
     let gym_version = v["versions"]["gymnasium"].as_str().unwrap_or("?");
     if !gym_version.starts_with("1.4.") {
         return Err(format!(
@@ -87,7 +43,7 @@ fn run_oracle_with(py: &Path, req: &Value) -> Result<Value, String> {
 }
 
 fn oracle(req: &Value) -> Value {
-    match run_oracle_with(&python(), req) {
+    match run_oracle_with(&told_envs::oracle::project_python(), req) {
         Ok(v) => v,
         Err(e) => panic!("{e}"),
     }

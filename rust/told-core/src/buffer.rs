@@ -93,6 +93,23 @@ pub struct Batch {
     pub reward: Vec<f32>,
     pub terminated: Vec<f32>,
     pub aux: Vec<f32>,
+    /// n-step targets (filled only when sampled with [`NStep`]): per transition `t` (0..H) the
+    /// discounted reward sum `sum_{k<m} gamma^k r_{t+k}` over the `m = min(n, steps left in the
+    /// episode)` steps available, `[H * B]`.
+    pub nstep_reward: Vec<f32>,
+    /// The observation the n-step target bootstraps from, `obs_{t+m}`, `[H * B * obs_dim]`.
+    pub boot_obs: Vec<f32>,
+    /// The bootstrap's weight `gamma^m`, or 0.0 when the episode terminated within the m steps, `[H * B]`.
+    pub boot_discount: Vec<f32>,
+}
+
+/// Asks [`ReplayBuffer::sample_nstep_into`] for n-step TD targets' ingredients.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NStep {
+    /// n >= 1 (1: the one-step target of TD-MPC2).
+    pub steps: usize,
+    /// The discount gamma.
+    pub discount: f64,
 }
 
 impl Batch {
@@ -479,6 +496,20 @@ impl ReplayBuffer {
     /// [`sample`](Self::sample) into an existing batch, reusing its allocations. Draws exactly
     /// `batch` numbers from `rng` (one `random_range(0..num_slices)` per slice, in order).
     pub fn sample_into<R: Rng + ?Sized>(&mut self, batch: usize, horizon: usize, rng: &mut R, out: &mut Batch) -> Result<()> {
+        self.sample_nstep_into(batch, horizon, None, rng, out)
+    }
+
+    /// [`sample_into`](Self::sample_into) that also fills the batch's n-step target fields
+    /// when `nstep` is given. The n steps may run past the slice (never past its episode): an
+    /// episode that terminated within them contributes its rewards up to the end and no
+    /// bootstrap; one truncated (or still being played) bootstraps from its last stored
+    /// observation. Draws the same numbers from `rng` as `sample_into`.
+    pub fn sample_nstep_into<R: Rng + ?Sized>(&mut self, batch: usize, horizon: usize, nstep: Option<NStep>, rng: &mut R, out: &mut Batch) -> Result<()> {
+        if let Some(n) = nstep
+            && n.steps == 0
+        {
+            return Err(BufferError::Invalid("sample: n-step targets need n >= 1".into()));
+        }
         if horizon == 0 {
             return Err(BufferError::Invalid("sample: horizon 0; a slice needs at least 1 transition".into()));
         }
@@ -499,8 +530,16 @@ impl ReplayBuffer {
             reward: std::mem::take(&mut out.reward),
             terminated: std::mem::take(&mut out.terminated),
             aux: std::mem::take(&mut out.aux),
+            nstep_reward: std::mem::take(&mut out.nstep_reward),
+            boot_obs: std::mem::take(&mut out.boot_obs),
+            boot_discount: std::mem::take(&mut out.boot_discount),
         };
+        let nh = if nstep.is_some() { h * bsz } else { 0 };
         for (v, n) in [
+            (&mut out.nstep_reward, nh),
+            (&mut out.boot_obs, nh * d),
+            (&mut out.boot_discount, nh),
+
             (&mut out.obs, (h + 1) * bsz * d),
             (&mut out.action, h * bsz * a),
             (&mut out.reward, h * bsz),
@@ -532,6 +571,18 @@ impl ReplayBuffer {
                 copy_out(&self.aux, (tr + t) * w, &mut out.aux[j * w..(j + 1) * w]);
                 out.reward[j] = self.reward[tr + t];
                 out.terminated[j] = if ep.terminated && s + t + 1 == ep.len { 1.0 } else { 0.0 };
+                if let Some(NStep { steps, discount }) = nstep {
+                    let p = s + t;
+                    let m = steps.min(ep.len - p);
+                    let (mut g, mut w) = (0.0f64, 1.0f64);
+                    for k in 0..m {
+                        g += w * self.reward[tr + t + k] as f64;
+                        w *= discount;
+                    }
+                    out.nstep_reward[j] = g as f32;
+                    out.boot_discount[j] = if ep.terminated && p + m == ep.len { 0.0 } else { w as f32 };
+                    copy_out(&self.obs, (row + t + m) * d, &mut out.boot_obs[j * d..(j + 1) * d]);
+                }
             }
         }
         Ok(())
@@ -737,6 +788,59 @@ mod tests {
                 (e, s)
             })
             .collect()
+    }
+
+    #[test]
+    fn nstep_targets_stop_at_termination_and_bootstrap_after_truncation() {
+        let gamma = 0.9f64;
+        let mut buf = ReplayBuffer::new(3, 2, 10_000).unwrap();
+        // Episode 1 terminates after 6 transitions, episode 2 is truncated after 7, episode 3
+        // is still being played (4 transitions so far).
+        let lens = [(1usize, 6usize, Some(true)), (2, 7, Some(false)), (3, 4, None)];
+        for &(e, len, kind) in &lens {
+            play(&mut buf, e, len, kind == Some(true));
+        }
+        let (h, n) = (2usize, 4usize);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut batch = Batch::default();
+        buf.sample_nstep_into(256, h, Some(NStep { steps: n, discount: gamma }), &mut rng, &mut batch).unwrap();
+        let mut seen_terminal_cut = false;
+        let mut seen_truncated_cut = false;
+        for b in 0..batch.batch {
+            let o = batch.obs_at(0, b);
+            let (e, s) = (o[0] as usize, o[1] as usize);
+            let &(_, len, kind) = lens.iter().find(|l| l.0 == e).unwrap();
+            for t in 0..h {
+                let p = s + t;
+                // Expected, step by step: rewards e*1000+k for k = p.., at most n of them and
+                // none past the episode's end.
+                let m = n.min(len - p);
+                let g: f64 = (0..m).map(|k| gamma.powi(k as i32) * (e * 1000 + p + k) as f64).sum();
+                let terminal = kind == Some(true) && p + m == len;
+                let j = t * batch.batch + b;
+                assert!((batch.nstep_reward[j] as f64 - g).abs() <= 1e-3 * g.abs().max(1.0), "ep {e} p {p}: G {} vs {g}", batch.nstep_reward[j]);
+                let w = if terminal { 0.0 } else { gamma.powi(m as i32) };
+                assert!((batch.boot_discount[j] as f64 - w).abs() < 1e-6, "ep {e} p {p}: weight {} vs {w}", batch.boot_discount[j]);
+                assert_eq!(&batch.boot_obs[j * 3..(j + 1) * 3], obs(e, p + m), "ep {e} p {p}: bootstrap observation");
+                seen_terminal_cut |= terminal && m < n;
+                seen_truncated_cut |= !terminal && m < n;
+            }
+        }
+        assert!(seen_terminal_cut && seen_truncated_cut, "the sample should cover both kinds of episode end");
+        // n = 1 is the one-step target: reward, and gamma unless the transition terminated.
+        let mut one = Batch::default();
+        buf.sample_nstep_into(64, h, Some(NStep { steps: 1, discount: gamma }), &mut rng, &mut one).unwrap();
+        for j in 0..h * one.batch {
+            assert_eq!(one.nstep_reward[j], one.reward[j]);
+            assert!((one.boot_discount[j] as f64 - gamma * (1.0 - one.terminated[j] as f64)).abs() < 1e-6);
+        }
+        let t1 = &one.obs[one.batch * 3..];
+        assert_eq!(&one.boot_obs[..], &t1[..h * one.batch * 3], "n = 1 bootstraps from the next observation");
+        // Without NStep the fields stay empty; n = 0 is refused.
+        let mut plain = Batch::default();
+        buf.sample_into(8, h, &mut rng, &mut plain).unwrap();
+        assert!(plain.nstep_reward.is_empty() && plain.boot_obs.is_empty());
+        assert!(buf.sample_nstep_into(8, h, Some(NStep { steps: 0, discount: gamma }), &mut rng, &mut plain).is_err());
     }
 
     #[test]

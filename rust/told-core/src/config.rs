@@ -58,6 +58,12 @@ pub struct Config {
     pub reward_coef: f64,
     /// Weight of the value loss.
     pub value_coef: f64,
+    /// Episodic task: learn a termination head (binary cross-entropy to the terminated flags,
+    /// from the latents the dynamics predicts) that MPPI and the tree search use to stop
+    /// counting rewards and values past a predicted episode end (newer TD-MPC2's `episodic`).
+    pub episodic: bool,
+    /// Weight of the termination loss.
+    pub termination_coef: f64,
     /// Weight of the policy's entropy bonus.
     pub entropy_coef: f64,
     /// Discount; null derives it from the episode length T as clip((T/d - 1)/(T/d), min, max).
@@ -74,6 +80,10 @@ pub struct Config {
     pub seed_steps: Option<u64>,
     /// Updates per environment step after the seed phase (update-to-data ratio).
     pub utd: f64,
+    /// Steps n of the TD target: the discounted sum of n real rewards, then gamma^n times the
+    /// target value at the n-th next observation (fewer steps at an episode's end; none past a
+    /// termination). 1 is TD-MPC2's one-step target.
+    pub td_steps: i64,
 
     // ---- planning (MPPI) ----
     /// Plan with MPPI; false acts with the policy prior alone.
@@ -167,6 +177,8 @@ impl Default for Config {
             consistency_coef: 20.0,
             reward_coef: 0.1,
             value_coef: 0.1,
+            episodic: false,
+            termination_coef: 1.0,
             entropy_coef: 1e-4,
             discount: None,
             discount_denom: 5.0,
@@ -175,6 +187,7 @@ impl Default for Config {
             buffer_size: 1_000_000,
             seed_steps: None,
             utd: 1.0,
+            td_steps: 1,
             mpc: true,
             horizon: 3,
             terminal_q: true,
@@ -356,6 +369,7 @@ impl Config {
             ("iterations", self.iterations),
             ("num_samples", self.num_samples),
             ("num_elites", self.num_elites),
+            ("td_steps", self.td_steps),
         ];
         for (k, v) in pos_i {
             if v < 1 {
@@ -393,7 +407,7 @@ impl Config {
                 return err(k, "(0, 1]", &v);
             }
         }
-        for (k, v) in [("consistency_coef", self.consistency_coef), ("reward_coef", self.reward_coef), ("value_coef", self.value_coef), ("entropy_coef", self.entropy_coef)] {
+        for (k, v) in [("consistency_coef", self.consistency_coef), ("reward_coef", self.reward_coef), ("value_coef", self.value_coef), ("termination_coef", self.termination_coef), ("entropy_coef", self.entropy_coef)] {
             if !(v >= 0.0 && v.is_finite()) {
                 return err(k, "a number >= 0", &v);
             }

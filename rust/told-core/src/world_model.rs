@@ -53,6 +53,9 @@ pub struct WorldModel {
     pub reward: Mlp,
     pub pi: Mlp,
     pub qs: Mlp,
+    /// Episodic tasks (`episodic = true`): the termination head, a logit of
+    /// P(terminated) at the latent a transition reaches.
+    pub termination: Option<Mlp>,
     /// Polyak-averaged copies of the Q ensemble's parameters.
     pub q_target: Vec<Tensor>,
     pub bins: Bins,
@@ -80,6 +83,7 @@ impl WorldModel {
         let pi_out = if discrete { action_dim } else { 2 * action_dim };
         let pi = Mlp::new(&(&root / "pi"), cfg.latent_dim, &mlp2, pi_out, Act::Identity, 0.0, None);
         let mut qs = Mlp::new(&(&root / "qs"), za, &mlp2, cfg.num_bins, Act::Identity, cfg.dropout, Some(cfg.num_q));
+        let termination = cfg.episodic.then(|| Mlp::new(&(&root / "termination"), cfg.latent_dim, &mlp2, 1, Act::Identity, 0.0, None));
         reward.zero_last_weight();
         qs.zero_last_weight();
         let q_target = copied(qs.params());
@@ -90,6 +94,7 @@ impl WorldModel {
             reward,
             pi,
             qs,
+            termination,
             q_target,
             bins: Bins { num_bins: cfg.num_bins, vmin: cfg.vmin, vmax: cfg.vmax },
             action_dim,
@@ -103,7 +108,14 @@ impl WorldModel {
 
     /// Trainable parameters (the target set excluded).
     pub fn num_params(&self) -> i64 {
-        [&self.encoder, &self.dynamics, &self.reward, &self.pi, &self.qs].iter().map(|m| numel(m.params())).sum()
+        [&self.encoder, &self.dynamics, &self.reward, &self.pi, &self.qs].iter().map(|m| numel(m.params())).sum::<i64>()
+            + self.termination.as_ref().map_or(0, |t| numel(t.params()))
+    }
+
+    /// The termination head's logit of P(terminated) at latents `z`: `[..., 1]` (`None`
+    /// without a termination head).
+    pub fn termination_logit(&self, z: &Tensor) -> Option<Tensor> {
+        self.termination.as_ref().map(|t| t.forward(z, false))
     }
 
     pub fn device(&self) -> Device {
@@ -226,6 +238,9 @@ impl crate::planner::LatentModel for WorldModel {
     }
     fn q_avg(&self, z: &Tensor, a: &Tensor) -> Tensor {
         self.q(z, a, QReduce::Avg, QParams::Online, false)
+    }
+    fn continuation(&self, z: &Tensor) -> Option<Tensor> {
+        self.termination_logit(z).map(|l| (-l).sigmoid())
     }
 }
 

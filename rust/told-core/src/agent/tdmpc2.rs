@@ -12,7 +12,7 @@ use tch::{Device, Kind, Tensor};
 use told_envs::{Action, Space};
 
 use super::{Agent, Transition};
-use crate::buffer::ReplayBuffer as Buffer;
+use crate::buffer::{Batch, NStep, ReplayBuffer as Buffer};
 use crate::config::{Config, Derived};
 use crate::eval::derive_seed;
 use crate::math;
@@ -28,6 +28,7 @@ pub struct UpdateInfo {
     pub consistency_loss: f64,
     pub reward_loss: f64,
     pub value_loss: f64,
+    pub termination_loss: f64,
     pub total_loss: f64,
     pub grad_norm: f64,
     pub pi_loss: f64,
@@ -42,7 +43,7 @@ impl UpdateInfo {
     fn json(&self) -> Value {
         json!({
             "consistency_loss": self.consistency_loss, "reward_loss": self.reward_loss,
-            "value_loss": self.value_loss, "total_loss": self.total_loss, "grad_norm": self.grad_norm,
+            "value_loss": self.value_loss, "termination_loss": self.termination_loss, "total_loss": self.total_loss, "grad_norm": self.grad_norm,
             "pi_loss": self.pi_loss, "pi_grad_norm": self.pi_grad_norm, "pi_entropy": self.pi_entropy,
             "pi_scale": self.pi_scale, "pi_q_mean": self.pi_q_mean,
         })
@@ -124,7 +125,14 @@ impl TdMpc2 {
         let optim = Adam::new(
             vec![
                 (shallow(model.encoder.params()), cfg.lr * cfg.enc_lr_scale),
-                ([model.dynamics.params(), model.reward.params(), model.qs.params()].iter().flat_map(|p| shallow(p)).collect(), cfg.lr),
+                (
+                    [model.dynamics.params(), model.reward.params(), model.qs.params()]
+                        .into_iter()
+                        .chain(model.termination.as_ref().map(|t| t.params()))
+                        .flat_map(shallow)
+                        .collect(),
+                    cfg.lr,
+                ),
             ],
             1e-8,
         );
@@ -178,7 +186,10 @@ impl TdMpc2 {
         let seed = self.reseed();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (h, b) = (self.cfg.horizon, self.cfg.batch_size);
-        let batch = self.buffer.sample(b as usize, h as usize, &mut rng)?;
+        let gamma = self.derived.discount;
+        let nstep = (self.cfg.td_steps > 1).then(|| NStep { steps: self.cfg.td_steps as usize, discount: gamma });
+        let mut batch = Batch::default();
+        self.buffer.sample_nstep_into(b as usize, h as usize, nstep, &mut rng, &mut batch)?;
         let dev = self.device;
         let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).reshape(shape).to_device(dev);
         let obs = t(&batch.obs, &[h + 1, b, self.obs_dim]);
@@ -186,18 +197,23 @@ impl TdMpc2 {
         let reward = t(&batch.reward, &[h, b, 1]);
         let terminated = t(&batch.terminated, &[h, b, 1]);
         let m = &self.model;
-        let gamma = self.derived.discount;
 
-        // Targets: next latents and TD targets from the target ensemble.
+        // Targets: next latents, and TD targets from the target ensemble: one-step
+        // r + gamma (1 - terminated) V(z'), or n-step sum_k gamma^k r_k + w V(z_boot).
         let (next_z, td) = tch::no_grad(|| {
             let next_z = m.encode(&obs.narrow(0, 1, h));
-            let q = if m.discrete {
-                super::told::next_value(m, &next_z, self.cfg.td_target == "max")
+            let (boot_z, returns, weight) = if nstep.is_some() {
+                (m.encode(&t(&batch.boot_obs, &[h, b, self.obs_dim])), t(&batch.nstep_reward, &[h, b, 1]), t(&batch.boot_discount, &[h, b, 1]))
             } else {
-                let a = m.pi(&next_z).action;
-                m.q(&next_z, &a, QReduce::Min, QParams::Target, false)
+                (next_z.shallow_clone(), reward.shallow_clone(), (&terminated * -1.0 + 1.0) * gamma)
             };
-            let td: Tensor = &reward + (&terminated * -1.0 + 1.0) * q * gamma;
+            let q = if m.discrete {
+                super::told::next_value(m, &boot_z, self.cfg.td_target == "max")
+            } else {
+                let a = m.pi(&boot_z).action;
+                m.q(&boot_z, &a, QReduce::Min, QParams::Target, false)
+            };
+            let td: Tensor = returns + weight * q;
             (next_z, td)
         });
 
@@ -220,11 +236,19 @@ impl TdMpc2 {
         let reward_loss = (math::soft_ce(&r_logits, &reward, &m.bins).mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_h).sum(Kind::Float) / h as f64;
         let td_q = td.unsqueeze(0).expand([nq, h, b, 1], false);
         let value_loss = (math::soft_ce(&q_logits, &td_q, &m.bins).mean_dim(&[2i64, 3][..], false, Kind::Float) * rho_h.unsqueeze(0)).sum(Kind::Float) / (h * nq) as f64;
+        // Episodic tasks: P(terminated) at the latents the dynamics reached, against the flags.
+        let termination_loss = match m.termination_logit(&zs.narrow(0, 1, h)) {
+            Some(logit) => logit.binary_cross_entropy_with_logits::<Tensor>(&terminated, None, None, tch::Reduction::Mean),
+            None => Tensor::zeros([], (Kind::Float, dev)),
+        };
         let consistency = consistency / h as f64;
-        let total = &consistency * self.cfg.consistency_coef + &reward_loss * self.cfg.reward_coef + &value_loss * self.cfg.value_coef;
+        let total = &consistency * self.cfg.consistency_coef
+            + &reward_loss * self.cfg.reward_coef
+            + &value_loss * self.cfg.value_coef
+            + &termination_loss * self.cfg.termination_coef;
         let total_v = total.double_value(&[]);
         if !total_v.is_finite() {
-            let (name, v) = [("consistency", &consistency), ("reward", &reward_loss), ("value", &value_loss)]
+            let (name, v) = [("consistency", &consistency), ("reward", &reward_loss), ("value", &value_loss), ("termination", &termination_loss)]
                 .iter()
                 .map(|(n, t)| (*n, t.double_value(&[])))
                 .find(|(_, v)| !v.is_finite())
@@ -281,6 +305,7 @@ impl TdMpc2 {
             consistency_loss: consistency.double_value(&[]),
             reward_loss: reward_loss.double_value(&[]),
             value_loss: value_loss.double_value(&[]),
+            termination_loss: termination_loss.double_value(&[]),
             total_loss: total_v,
             grad_norm,
             pi_loss: pi_loss_v,

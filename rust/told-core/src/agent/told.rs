@@ -63,6 +63,10 @@ impl DiscreteLatentModel for WorldModel {
         let v = (&probs * q).sum_dim_intlist(-1, false, Kind::Float);
         (probs, v)
     }
+
+    fn continuation(&self, z: &Tensor) -> Option<Tensor> {
+        self.termination_logit(z).map(|l| (-l).sigmoid().squeeze_dim(-1))
+    }
 }
 
 #[cfg(test)]

@@ -16,6 +16,11 @@ pub trait LatentModel {
     fn pi_sample(&self, z: &Tensor) -> Tensor;
     /// `Q_avg(z, a)`: the mean of two randomly chosen Q heads, decoded: `[N, 1]`.
     fn q_avg(&self, z: &Tensor, a: &Tensor) -> Tensor;
+    /// The probability that the episode goes on at latent `z` (reached by a transition),
+    /// `[N, 1]`; `None` for a model without a termination head (episodes always go on).
+    fn continuation(&self, _z: &Tensor) -> Option<Tensor> {
+        None
+    }
 }
 
 /// What the tree search needs of a world model with `n` discrete actions. Batched: `z` is
@@ -29,4 +34,9 @@ pub trait DiscreteLatentModel {
     /// Evaluates latents: the prior pi(.|z) as probabilities `[N, n]` and the value
     /// V(z) = sum_a pi(a|z) Q_avg(z, a) `[N]`.
     fn prior_and_value(&self, z: &Tensor) -> (Tensor, Tensor);
+    /// The probability `[N]` that the episode goes on at a child latent `z`; an edge into it
+    /// is discounted by `discount * continuation`. `None` (the default): no termination head.
+    fn continuation(&self, _z: &Tensor) -> Option<Tensor> {
+        None
+    }
 }

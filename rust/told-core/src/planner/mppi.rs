@@ -195,16 +195,32 @@ impl Mppi {
         let h = self.cfg.horizon;
         let mut z = zs.shallow_clone();
         let mut rewards = Vec::with_capacity(h as usize);
+        // With a termination head: the probability `[E*N, 1]` that the episode is still going
+        // at z_t; later rewards and the terminal value are weighted by it.
+        let mut alive: Option<Tensor> = None;
         for t in 0..h {
             let at = actions.get(t);
-            rewards.push(model.reward(&z, &at));
+            let r = model.reward(&z, &at);
+            rewards.push(match &alive {
+                Some(w) => r * w,
+                None => r,
+            });
             if t + 1 < h || self.cfg.terminal_q {
                 z = model.next(&z, &at);
+                if let Some(c) = model.continuation(&z) {
+                    alive = Some(match alive {
+                        Some(w) => w * c,
+                        None => c,
+                    });
+                }
             }
         }
         let g = Tensor::cat(&rewards, 1).matmul(disc); // [E*N]
         if self.cfg.terminal_q {
-            let q = model.q_avg(&z, &model.pi_sample(&z));
+            let mut q = model.q_avg(&z, &model.pi_sample(&z));
+            if let Some(w) = &alive {
+                q = q * w;
+            }
             g + q.view([-1]) * disc_h
         } else {
             g
@@ -413,6 +429,48 @@ mod tests {
         fn q_avg(&self, z: &Tensor, _a: &Tensor) -> Tensor {
             Tensor::zeros([z.size()[0], 1], (z.kind(), z.device()))
         }
+    }
+
+    /// Reward 1 + 0.1 a[0] per step (more speed in x pays a little), x' = x + a, Q = 0; with
+    /// `cliff`, the episode ends once x[0] passes 0.5 (continuation sigmoid(40 (0.5 - x[0]))).
+    struct Cliff {
+        cliff: bool,
+    }
+
+    impl LatentModel for Cliff {
+        fn next(&self, z: &Tensor, a: &Tensor) -> Tensor {
+            z + a
+        }
+        fn reward(&self, _z: &Tensor, a: &Tensor) -> Tensor {
+            a.narrow(1, 0, 1) * 0.1 + 1.0
+        }
+        fn pi_sample(&self, z: &Tensor) -> Tensor {
+            z.zeros_like()
+        }
+        fn q_avg(&self, z: &Tensor, _a: &Tensor) -> Tensor {
+            Tensor::zeros([z.size()[0], 1], (z.kind(), z.device()))
+        }
+        fn continuation(&self, z: &Tensor) -> Option<Tensor> {
+            self.cliff.then(|| ((z.narrow(1, 0, 1) * -1.0 + 0.5) * 40.0).sigmoid())
+        }
+    }
+
+    #[test]
+    fn a_predicted_termination_stops_the_rewards_that_follow_it() {
+        let cfg = MppiConfig { horizon: 3, eval_mean: true, ..tdmpc2(3) };
+        let first_x = |cliff: bool| {
+            tch::manual_seed(4);
+            let mut mppi = Mppi::new(cfg.clone());
+            let a = mppi.plan(&Cliff { cliff }, &states(&[[0.0, 0.0]]), &[true], true);
+            rows(&a)[0][0]
+        };
+        // Without termination the reward's small preference wins: full speed.
+        let free = first_x(false);
+        assert!(free > 0.8, "no cliff: first action {free}");
+        // With it, three steps of reward ~1 beat one step of 1.1: x must stay below 0.5 over the
+        // horizon, so the first step is small.
+        let careful = first_x(true);
+        assert!(careful < 0.5, "cliff: first action {careful} would end the episode");
     }
 
     fn dist(a: &[f64], b: [f64; 2]) -> f64 {

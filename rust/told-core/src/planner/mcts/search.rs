@@ -107,7 +107,7 @@ fn simulate(tree: &Tree, b: usize, cfg: &SearchConfig, rule: &Rule<'_>, stats: &
 /// - `gumbel`: fixed Gumbel noise `[B, A]`, used as given (not scaled; Gumbel search only).
 ///
 /// Model calls: one `prior_and_value` of `[B, latent]` for the roots, then per simulation one
-/// `recurrent` and one `prior_and_value`, each of B rows: `1 + 2 * num_simulations`. Each
+/// `recurrent`, one `prior_and_value` and one `continuation`, each of B rows: `1 + 2 * num_simulations`. Each
 /// simulation also runs 4 small tensor ops on the latents (gather the parents, copy in the
 /// children, two index tensors) and copies `B * (A + 2)` numbers to the CPU.
 pub fn search(
@@ -183,6 +183,7 @@ pub fn search(
             let (reward, z_child) = model.recurrent(&z_parent, &act);
             assert_eq!(z_child.size(), [b_len as i64, latent], "MCTS: recurrent must return latents [B, latent]");
             let (prior, value) = model.prior_and_value(&z_child);
+            let continuation = model.continuation(&z_child).map(|c| to_f64(&c, b_len, "continuation"));
             let reward = to_f64(&reward, b_len, "reward");
             let prior = to_f64(&prior, b_len * a_len, "prior");
             let value = to_f64(&value, b_len, "value");
@@ -193,6 +194,10 @@ pub fn search(
             for b in 0..b_len {
                 let edge = Some((parents[b], actions[b] as usize));
                 tree.expand(b, new, edge, reward[b], &prior[b * a_len..(b + 1) * a_len], value[b]);
+                if let Some(c) = &continuation {
+                    let i = tree.idx(b, new);
+                    tree.edge_discount[i] = cfg.discount * c[b].clamp(0.0, 1.0);
+                }
                 let st = &mut stats[b];
                 tree.backup(b, new, |q| st.update(q));
             }

@@ -29,6 +29,8 @@ pub struct TableModel {
     pub prior: Vec<f64>,
     /// `[S]`: `V(s)`.
     pub value: Vec<f64>,
+    /// `[S]`: the probability that the episode goes on at s (`None`: always).
+    pub continuation: Option<Vec<f64>>,
     kind: Kind,
     next_t: Tensor,
     reward_t: Tensor,
@@ -67,6 +69,7 @@ impl TableModel {
             reward,
             prior,
             value,
+            continuation: None,
             kind,
             recurrent_calls: Cell::new(0),
             prior_value_calls: Cell::new(0),
@@ -88,6 +91,13 @@ impl TableModel {
         }
         let value = (0..s).map(|_| rng.random_range(-1.0..1.0)).collect();
         TableModel::new(num_states, num_actions, next, reward, prior, value, Kind::Double)
+    }
+
+    /// The same model with a continuation probability per state (`[S]`).
+    pub fn with_continuation(mut self, continuation: Vec<f64>) -> Self {
+        assert_eq!(continuation.len(), self.num_states, "TableModel: one continuation per state");
+        self.continuation = Some(continuation);
+        self
     }
 
     /// The same model with rewards and values multiplied by `c`.
@@ -148,6 +158,12 @@ impl DiscreteLatentModel for TableModel {
             let (d, s) = (z.device(), z.argmax(1, false));
             (self.prior_t.to_device(d).index_select(0, &s), self.value_t.to_device(d).index_select(0, &s))
         })
+    }
+
+    fn continuation(&self, z: &Tensor) -> Option<Tensor> {
+        let c = self.continuation.as_ref()?;
+        let s = z.argmax(1, false).to_device(tch::Device::Cpu);
+        Some(Tensor::from_slice(c).to_kind(self.kind).index_select(0, &s).to_device(z.device()))
     }
 }
 

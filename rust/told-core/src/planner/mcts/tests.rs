@@ -109,6 +109,33 @@ fn chain_root_value_is_the_mean_of_discounted_returns() {
 }
 
 #[test]
+fn a_terminal_edge_cuts_the_values_behind_it() {
+    // The chain again, with continuation c_i at state i: the edge into state i is discounted
+    // by gamma * c_i. State 3 ends the episode (c = 0): no reward or value behind it counts,
+    // so every simulation from depth 3 on returns the same sum_{i<3} (prod_{1<=j<=i} gamma c_j) r_i.
+    let (len, gamma) = (7usize, 0.8);
+    let r: Vec<f64> = (0..len).map(|i| 0.3 * i as f64 + 0.2).collect();
+    let v: Vec<f64> = (0..len).map(|i| 2.0 - 0.1 * i as f64).collect();
+    let c = vec![1.0, 0.5, 1.0, 0.0, 1.0, 1.0, 1.0];
+    let next = (0..len as i64).map(|i| (i + 1).min(len as i64 - 1)).collect();
+    let model = TableModel::new(len, 1, next, r.clone(), vec![1.0; len], v.clone(), Kind::Double).with_continuation(c.clone());
+    let sims = len - 1;
+    let out = search(&model, &model.latents(&[0]), &puct(sims, gamma, QNorm::MinMax), None, None);
+    let weight = |i: usize| (1..=i).map(|j| gamma * c[j]).product::<f64>();
+    let ret = |k: usize| (0..k).map(|i| weight(i) * r[i]).sum::<f64>() + weight(k) * v[k];
+    let expected = (v[0] + (1..=sims).map(ret).sum::<f64>()) / (sims + 1) as f64;
+    assert!((out.root_value[0] - expected).abs() < 1e-12, "{} vs {expected}", out.root_value[0]);
+    for k in 4..=sims {
+        assert!((ret(k) - ret(3)).abs() < 1e-12, "nothing past the terminal edge counts");
+    }
+    assert!((out.tree.edge_discount[3] - 0.0).abs() < 1e-15 && (out.tree.edge_discount[1] - gamma * 0.5).abs() < 1e-15);
+    // Without the head the same tables give a larger value (the rewards behind state 3 are positive).
+    let plain = TableModel::new(len, 1, model.next.clone(), r, vec![1.0; len], v, Kind::Double);
+    let free = search(&plain, &plain.latents(&[0]), &puct(sims, gamma, QNorm::MinMax), None, None);
+    assert!(free.root_value[0] > out.root_value[0] + 0.1);
+}
+
+#[test]
 fn min_max_statistics_reset_per_search() {
     // Scaling rewards and values by a power of two changes no normalised Q value, not even
     // in rounding; a search after (or before) a search at another scale must not see its

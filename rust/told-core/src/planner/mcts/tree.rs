@@ -41,6 +41,9 @@ pub struct Tree {
     pub raw_value: Vec<f64>,
     /// `[B, N]`: the reward `R(z_parent, a)` of the edge into the node (0 at roots).
     pub reward: Vec<f64>,
+    /// `[B, N]`: the discount of the edge into the node: `discount`, times the model's
+    /// probability that the episode continues past it when the model predicts termination.
+    pub edge_discount: Vec<f64>,
     /// `[B, N]`: the parent's id, [`UNVISITED`] at roots.
     pub parent: Vec<i32>,
     /// `[B, N]`: the action from the parent, -1 at roots.
@@ -80,6 +83,7 @@ impl Tree {
             value_sum: vec![0.0; bn],
             raw_value: vec![0.0; bn],
             reward: vec![0.0; bn],
+            edge_discount: vec![discount; bn],
             parent: vec![UNVISITED; bn],
             action: vec![-1; bn],
             depth: vec![0; bn],
@@ -126,10 +130,11 @@ impl Tree {
         (0..self.num_actions).map(|a| self.child(b, n, a).map_or(0.0, |c| self.q_into(b, c))).collect()
     }
 
-    /// The Q value of the edge into node `c`: `r(parent, a) + discount * V(c)`.
+    /// The Q value of the edge into node `c`: `r(parent, a) + discount(edge) * V(c)`.
     #[inline]
     pub fn q_into(&self, b: usize, c: usize) -> f64 {
-        self.reward[self.idx(b, c)] + self.discount * self.value(b, c)
+        let i = self.idx(b, c);
+        self.reward[i] + self.edge_discount[i] * self.value(b, c)
     }
 
     /// Fills node `n` of root `b`: prior `[A]`, network value, the edge from `parent` (with
@@ -168,7 +173,7 @@ impl Tree {
     }
 
     /// MuZero's backup from a freshly expanded `leaf`: `G = V(leaf)`, then up the path
-    /// `G <- r(edge) + discount * G`, each ancestor gaining one visit and `G` in its value sum.
+    /// `G <- r(edge) + discount(edge) * G`, each ancestor gaining one visit and `G` in its value sum.
     /// Calls `on_edge(Q)` with the updated `Q(parent, a) = r + discount * V(child)` of every
     /// edge on the path, leaf edge first (what the min-max statistics see).
     pub fn backup(&mut self, b: usize, leaf: usize, mut on_edge: impl FnMut(f64)) {
@@ -178,7 +183,7 @@ impl Tree {
             let i = self.idx(b, node);
             let p = self.parent[i];
             assert!(p != UNVISITED, "MCTS: node {node} of root {b} has no parent");
-            g = self.reward[i] + self.discount * g;
+            g = self.reward[i] + self.edge_discount[i] * g;
             let pi = self.idx(b, p as usize);
             self.visits[pi] += 1;
             self.value_sum[pi] += g;

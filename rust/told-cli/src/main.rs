@@ -1,6 +1,9 @@
 //! `told`: the command-line tool of the told benchmark harness.
 
 mod bench;
+mod regress;
+mod stream;
+mod sweep;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -97,8 +100,55 @@ enum Command {
         /// No progress line.
         #[arg(long)]
         quiet: bool,
+        /// Also stream eval returns and losses live to this rerun recording (`rerun FILE.rrd` opens it).
+        #[arg(long, value_name = "FILE.rrd")]
+        rerun: Option<PathBuf>,
+        /// Also stream them live to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+        #[arg(long, value_name = "ADDR")]
+        rerun_connect: Option<String>,
         #[command(flatten)]
         env_opts: EnvArgs,
+    },
+    /// Run every (algorithm, task, setting, seed) of experiment specs (benchmarks/*.toml), one process a run.
+    ///
+    /// Runs already complete are skipped, interrupted ones resume from their checkpoints.
+    Sweep {
+        /// Experiment spec files.
+        #[arg(required = true)]
+        specs: Vec<PathBuf>,
+        /// `full`: the spec's [run] table (the paper's settings); `quick`: with its [quick] table on top.
+        #[arg(long, value_enum, default_value_t = sweep::Profile::Full)]
+        profile: sweep::Profile,
+        /// Runs at a time on the local pool (default: the machine's cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run on this Ray cluster instead (`local`: start a local Ray instance).
+        #[arg(long, value_name = "ADDRESS")]
+        ray: Option<String>,
+        /// List the runs and what would happen to each; run nothing.
+        #[arg(long)]
+        dry_run: bool,
+        /// Stream every run live to a rerun recording, run.rrd in its folder ...
+        #[arg(long)]
+        rerun: bool,
+        /// ... or to a running viewer at this address.
+        #[arg(long, value_name = "ADDR")]
+        rerun_connect: Option<String>,
+    },
+    /// Run the short learning checks of benchmarks/regression.toml; fail when a return threshold is missed.
+    Regress {
+        /// The regression file.
+        #[arg(long, default_value = "benchmarks/regression.toml")]
+        spec: PathBuf,
+        /// Where the runs go (default: a fresh temporary folder; a given one reuses complete runs).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at a time (default: the machine's cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Only the checks whose name contains one of these.
+        #[arg(long)]
+        only: Vec<String>,
     },
     /// Evaluate a run's checkpoint: mean, std, min, max return over N episodes.
     Eval {
@@ -260,7 +310,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Envs { native } => list_envs(native),
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
-        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, quiet, env_opts } => {
+        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, quiet, rerun, rerun_connect, env_opts } => {
+            let rerun = stream::Target::from_args(rerun, rerun_connect)?;
             let mut cfg = Config::preset(&preset)?;
             if let Some(n) = eval_every {
                 cfg.set(&format!("eval_every={n}"))?;
@@ -281,14 +332,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let algo_name = algo.name();
             let out = out.unwrap_or_else(|| PathBuf::from(format!("results/runs/{algo_name}/{}/seed_{seed}", env.replace(':', "_"))));
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
-            train_cmd(&run, &out, resume, quiet)
+            train_cmd(&run, &out, resume, quiet, rerun.as_ref())
         }
+        Command::Sweep { specs, profile, jobs, ray, dry_run, rerun, rerun_connect } => {
+            let rerun = stream::Target::from_args(rerun.then(|| PathBuf::from("run.rrd")), rerun_connect)?;
+            let opts = sweep::RunOptions { jobs: jobs.unwrap_or_else(cores), ray: ray.as_deref(), rerun: rerun.as_ref(), dry_run };
+            sweep::sweep_cmd(&specs, profile, &opts)
+        }
+        Command::Regress { spec, out, jobs, only } => regress::regress_cmd(&spec, out, jobs.unwrap_or_else(cores), &only),
         Command::Eval { checkpoint, episodes, seed, device } => eval_cmd(&checkpoint, episodes, seed, &device),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, out } } => bench::tdmpc2(&presets, updates, actions, threads, &out),
         Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, out } } => bench::told_zero(roots, simulations, actions, searches, &out),
     }
+}
+
+/// The machine's cores: the default size of the local run pool (each run uses one thread).
+fn cores() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
 
 fn make(id: &str, opts: &EnvOptions) -> anyhow::Result<Box<dyn Env>> {
@@ -410,7 +472,7 @@ fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
     })
 }
 
-fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool) -> anyhow::Result<()> {
+fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, rerun: Option<&stream::Target>) -> anyhow::Result<()> {
     let (mut env, mut eval_envs) = make_envs(&run.env, &run.env_opts, run.cfg.eval_episodes)?;
     let mut agent = build_agent(run, env.as_ref())?;
     let described = agent.describe();
@@ -441,24 +503,41 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool) ->
         "observation_space": env.observation_space(), "action_space": env.action_space(),
         "max_episode_steps": env.max_episode_steps(),
     });
+    // The rerun sink starts before the run folder is touched: a sink that cannot start fails here.
+    let sink = match rerun {
+        Some(t) => Some(stream::start(t, &format!("{}/{}/seed_{}", agent.name(), run.env.replace(':', "_"), run.seed))?),
+        None => None,
+    };
     let mut writer = RunWriter::create(out, header, resume).with_context(|| format!("opening the run folder {}", out.display()))?;
+    let sink = sink.map(|(sink, pipe)| {
+        writer.stream_to(Box::new(pipe));
+        sink
+    });
     let opts = TrainOptions { steps: run.steps, eval_every: run.cfg.eval_every, eval_episodes: run.cfg.eval_episodes, seed: run.seed, checkpoint_every: run.cfg.checkpoint_every };
     let mut progress = Progress::new(format!("{} {} seed {}", agent.name(), run.env, run.seed), run.steps, quiet);
     let result = train(agent.as_mut(), env.as_mut(), &mut eval_envs, &opts, state.clone(), &mut writer, &mut progress);
     writer.set("peak_rss_mib", json!(told_core::results::peak_rss_mib()))?;
+    let result = result.map_err(anyhow::Error::from).and_then(|rows| {
+        let final_state = LoopState { step: run.steps, episode: 0, evals: state.evals + rows.len() as u64 };
+        told_core::train::save_checkpoint(agent.as_ref(), out, &final_state)?;
+        Ok(rows)
+    });
+    let status = match &result {
+        Ok(_) => "complete".to_string(),
+        Err(e) => format!("failed: {e}"),
+    };
+    writer.finish(&status)?;
+    writer.close_stream();
+    if let Some(sink) = sink {
+        sink.finish()?;
+    }
     match result {
         Ok(rows) => {
-            let final_state = LoopState { step: run.steps, episode: 0, evals: state.evals + rows.len() as u64 };
-            told_core::train::save_checkpoint(agent.as_ref(), out, &final_state)?;
-            writer.finish("complete")?;
             let last = rows.last().map_or(f64::NAN, |r| r.reward);
             println!("{}: {} evaluations, last eval return {last:.2}", out.display(), rows.len());
             Ok(())
         }
-        Err(e) => {
-            writer.finish(&format!("failed: {e}"))?;
-            Err(e.into())
-        }
+        Err(e) => Err(e),
     }
 }
 

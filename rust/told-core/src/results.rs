@@ -7,6 +7,12 @@
 //!
 //! Rows are flushed as they are written, so a crash loses nothing already reported, and
 //! `run.json` is never half-written (write to a temporary file, then rename).
+//!
+//! Optionally the same records also go, as JSON lines, to a live stream
+//! ([`RunWriter::stream_to`]; `told train --rerun` feeds it to a rerun recording):
+//! `{"kind": "header", "header": {...}}` once, then `{"kind": "eval", "row": {...}}` and
+//! `{"kind": "train", "metrics": {...}}` as they are written, and `{"kind": "status", ...}` at
+//! the end. The files stay the record; a stream that fails is dropped with a warning.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
@@ -88,6 +94,7 @@ pub struct RunWriter {
     header: Value,
     eval: File,
     train: File,
+    stream: Option<Box<dyn Write + Send>>,
 }
 
 impl RunWriter {
@@ -134,9 +141,34 @@ impl RunWriter {
         if !resume {
             train.set_len(0).map_err(io_err(&train_path))?;
         }
-        let w = RunWriter { dir: dir.to_path_buf(), header, eval, train };
+        let w = RunWriter { dir: dir.to_path_buf(), header, eval, train, stream: None };
         w.write_header()?;
         Ok(w)
+    }
+
+    /// Sends every record from now on also to `stream` as JSON lines (see the module docs),
+    /// starting with the header.
+    pub fn stream_to(&mut self, stream: Box<dyn Write + Send>) {
+        self.stream = Some(stream);
+        let header = json!({"kind": "header", "header": self.header});
+        self.send(&header);
+    }
+
+    /// Ends the live stream (the reader sees end of input); a no-op without one.
+    pub fn close_stream(&mut self) {
+        if let Some(mut s) = self.stream.take() {
+            let _ = s.flush();
+        }
+    }
+
+    fn send(&mut self, record: &Value) {
+        let Some(s) = self.stream.as_mut() else { return };
+        let mut line = serde_json::to_string(record).expect("JSON values serialise");
+        line.push('\n');
+        if let Err(e) = s.write_all(line.as_bytes()).and_then(|()| s.flush()) {
+            eprintln!("warning: the live stream of {} failed ({e}); the run goes on writing its files", self.dir.display());
+            self.stream = None;
+        }
     }
 
     /// The run folder.
@@ -159,7 +191,9 @@ impl RunWriter {
     pub fn eval(&mut self, row: &EvalRow) -> Result<(), ResultsError> {
         let path = self.dir.join("eval.csv");
         self.eval.write_all(row.csv_line().as_bytes()).map_err(io_err(&path))?;
-        self.eval.flush().map_err(io_err(&path))
+        self.eval.flush().map_err(io_err(&path))?;
+        self.send(&json!({"kind": "eval", "row": row}));
+        Ok(())
     }
 
     /// Appends one JSON object to `train.jsonl` and flushes it.
@@ -168,7 +202,9 @@ impl RunWriter {
         let mut line = serde_json::to_string(metrics).expect("JSON values serialise");
         line.push('\n');
         self.train.write_all(line.as_bytes()).map_err(io_err(&path))?;
-        self.train.flush().map_err(io_err(&path))
+        self.train.flush().map_err(io_err(&path))?;
+        self.send(&json!({"kind": "train", "metrics": metrics}));
+        Ok(())
     }
 
     /// Marks the run finished (`status` = "complete" or "failed: ..."), with its end time.
@@ -176,7 +212,9 @@ impl RunWriter {
         let obj = self.header.as_object_mut().expect("object");
         obj.insert("status".into(), json!(status));
         obj.insert("end_time".into(), json!(now_rfc3339()));
-        self.write_header()
+        self.write_header()?;
+        self.send(&json!({"kind": "status", "status": status}));
+        Ok(())
     }
 }
 
@@ -336,6 +374,41 @@ mod tests {
         assert!(head["end_time"].is_string());
         let train = fs::read_to_string(dir.join("train.jsonl")).unwrap();
         assert_eq!(train.lines().count(), 1);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A `Write` into a shared buffer, to read back what the stream received.
+    #[derive(Clone, Default)]
+    struct Shared(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+    impl Write for Shared {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn stream_gets_every_record_as_json_lines() {
+        let dir = tmpdir("stream");
+        let buf = Shared::default();
+        let mut w = RunWriter::create(&dir, json!({"config": {}, "seed": 1}), false).unwrap();
+        w.stream_to(Box::new(buf.clone()));
+        w.eval(&EvalRow::from_returns(10, 1, &[2.0], 0.1)).unwrap();
+        w.train(&json!({"step": 11, "loss": 0.25})).unwrap();
+        w.finish("complete").unwrap();
+        w.close_stream();
+        let text = String::from_utf8(buf.0.lock().unwrap().clone()).unwrap();
+        let recs: Vec<Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let kinds: Vec<&str> = recs.iter().map(|r| r["kind"].as_str().unwrap()).collect();
+        assert_eq!(kinds, ["header", "eval", "train", "status"]);
+        assert_eq!((recs[0]["header"]["seed"].as_u64(), recs[1]["row"]["step"].as_u64()), (Some(1), Some(10)));
+        assert_eq!(recs[2]["metrics"]["loss"], 0.25);
+        assert_eq!(recs[3]["status"], "complete");
+        // The files are unchanged by the stream.
+        assert_eq!(read_eval_csv(&dir.join("eval.csv")).unwrap().len(), 1);
         fs::remove_dir_all(&dir).unwrap();
     }
 

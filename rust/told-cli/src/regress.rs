@@ -1,0 +1,200 @@
+//! `told regress`: the short learning runs of `benchmarks/regression.toml`, each with a return
+//! threshold; fails with a table when any is missed. The runs go through the sweep's pool.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use serde::Deserialize;
+
+use crate::sweep::{self, Job, RunOptions};
+
+/// `benchmarks/regression.toml`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegressionFile {
+    /// What the file is for (printed above the table).
+    #[serde(default)]
+    pub description: String,
+    pub check: Vec<Check>,
+}
+
+/// One check: a run configuration over some seeds, a statistic of its eval returns, a threshold.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Check {
+    pub name: String,
+    pub algo: String,
+    pub task: String,
+    #[serde(default = "default_preset")]
+    pub preset: String,
+    pub seeds: Vec<u64>,
+    pub steps: u64,
+    pub eval_every: Option<u64>,
+    pub eval_episodes: Option<usize>,
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// `final` (the last evaluation) or `best` (the best evaluation) of each seed, averaged over seeds.
+    pub metric: Metric,
+    /// The check passes when the metric is at least this.
+    pub threshold: f64,
+    /// How the threshold was chosen (measured values, margin).
+    #[serde(default)]
+    pub why: String,
+}
+
+fn default_preset() -> String {
+    "tdmpc2".into()
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Metric {
+    Final,
+    Best,
+}
+
+impl Check {
+    fn jobs(&self, out: &Path) -> Vec<Job> {
+        let slug: String = self.name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
+        self.seeds
+            .iter()
+            .map(|&seed| Job {
+                label: format!("regress/{slug}/seed_{seed}"),
+                algo: self.algo.clone(),
+                task: self.task.clone(),
+                seed,
+                steps: self.steps,
+                preset: self.preset.clone(),
+                set: self.set.clone(),
+                eval_every: self.eval_every,
+                eval_episodes: self.eval_episodes,
+                action_repeat: None,
+                dir: out.join(&slug).join(format!("seed_{seed}")),
+            })
+            .collect()
+    }
+}
+
+/// The metric of one run's eval rows.
+pub fn metric_of(rows: &[told_core::results::EvalRow], metric: Metric) -> Option<f64> {
+    match metric {
+        Metric::Final => rows.last().map(|r| r.reward),
+        Metric::Best => rows.iter().map(|r| r.reward).reduce(f64::max),
+    }
+}
+
+/// One row of the result table.
+pub struct Verdict {
+    pub name: String,
+    pub per_seed: Vec<Option<f64>>,
+    pub value: Option<f64>,
+    pub threshold: f64,
+    pub metric: Metric,
+}
+
+impl Verdict {
+    pub fn pass(&self) -> bool {
+        self.value.is_some_and(|v| v >= self.threshold)
+    }
+}
+
+/// The table `told regress` prints.
+pub fn table(verdicts: &[Verdict]) -> String {
+    let f = |v: Option<f64>| v.map_or("missing".to_string(), |v| format!("{v:.1}"));
+    let mut s = String::from("| check | metric | per seed | mean | threshold | result |\n|---|---|---|---|---|---|\n");
+    for v in verdicts {
+        let seeds: Vec<String> = v.per_seed.iter().map(|x| f(*x)).collect();
+        s += &format!(
+            "| {} | {:?} | {} | {} | {:.1} | {} |\n",
+            v.name,
+            v.metric,
+            seeds.join(" / "),
+            f(v.value),
+            v.threshold,
+            if v.pass() { "pass" } else { "FAIL" }
+        );
+    }
+    s
+}
+
+/// `told regress`.
+pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[String]) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(spec).with_context(|| format!("reading {}", spec.display()))?;
+    let file: RegressionFile = toml::from_str(&text).with_context(|| format!("{} is not a valid regression file", spec.display()))?;
+    let checks: Vec<&Check> = file.check.iter().filter(|c| only.is_empty() || only.iter().any(|o| c.name.contains(o.as_str()))).collect();
+    if checks.is_empty() {
+        bail!("no check of {} matches {only:?}", spec.display());
+    }
+    // A fresh folder unless one is given (then complete runs are reused, as in a sweep).
+    let out = match out {
+        Some(o) => o,
+        None => {
+            let d = std::env::temp_dir().join(format!("told-regress-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&d);
+            d
+        }
+    };
+    let all: Vec<Job> = checks.iter().flat_map(|c| c.jobs(&out)).collect();
+    let t0 = std::time::Instant::now();
+    let outcomes = sweep::execute(&all, &RunOptions { jobs, ray: None, rerun: None, dry_run: false })?;
+    let run_failures = sweep::report(&outcomes).err();
+    let mut verdicts = Vec::new();
+    for c in &checks {
+        let per_seed: Vec<Option<f64>> = c
+            .jobs(&out)
+            .iter()
+            .map(|j| told_core::results::read_eval_csv(&j.dir.join("eval.csv")).ok().and_then(|rows| metric_of(&rows, c.metric)))
+            .collect();
+        let value = if per_seed.iter().all(Option::is_some) { Some(per_seed.iter().flatten().sum::<f64>() / per_seed.len() as f64) } else { None };
+        verdicts.push(Verdict { name: c.name.clone(), per_seed, value, threshold: c.threshold, metric: c.metric });
+    }
+    println!("\nRegression checks ({}, runs in {}, {:.0} s). {}\n", spec.display(), out.display(), t0.elapsed().as_secs_f64(), file.description.trim());
+    print!("{}", table(&verdicts));
+    let failed: Vec<&str> = verdicts.iter().filter(|v| !v.pass()).map(|v| v.name.as_str()).collect();
+    for c in checks.iter().filter(|c| failed.contains(&c.name.as_str())) {
+        println!("\n{} missed {:.1}; the threshold was chosen so: {}", c.name, c.threshold, c.why.trim());
+    }
+    if let Some(e) = run_failures {
+        bail!("{e}; checks missed: {failed:?}");
+    }
+    if !failed.is_empty() {
+        bail!("{} of {} regression checks missed their threshold: {}", failed.len(), verdicts.len(), failed.join(", "));
+    }
+    println!("\nall {} regression checks passed", verdicts.len());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use told_core::results::EvalRow;
+
+    #[test]
+    fn metrics_and_table() {
+        let rows: Vec<EvalRow> = [1.0, 5.0, 3.0].iter().enumerate().map(|(i, &r)| EvalRow::from_returns(i as u64, 0, &[r], 0.0)).collect();
+        assert_eq!(metric_of(&rows, Metric::Final), Some(3.0));
+        assert_eq!(metric_of(&rows, Metric::Best), Some(5.0));
+        assert_eq!(metric_of(&[], Metric::Best), None);
+        let v = [
+            Verdict { name: "a".into(), per_seed: vec![Some(2.0), Some(4.0)], value: Some(3.0), threshold: 2.5, metric: Metric::Best },
+            Verdict { name: "b".into(), per_seed: vec![None], value: None, threshold: 0.0, metric: Metric::Final },
+        ];
+        let t = table(&v);
+        assert!(t.contains("| a | Best | 2.0 / 4.0 | 3.0 | 2.5 | pass |"), "{t}");
+        assert!(t.contains("| b | Final | missing | missing | 0.0 | FAIL |"), "{t}");
+    }
+
+    #[test]
+    fn the_committed_regression_file_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benchmarks/regression.toml");
+        let file: RegressionFile = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let names: Vec<(&str, &str)> = file.check.iter().map(|c| (c.algo.as_str(), c.task.as_str())).collect();
+        assert!(names.contains(&("told-zero", "CartPole-v1")) && names.contains(&("tdmpc2", "Pendulum-v1")), "{names:?}");
+        for c in &file.check {
+            assert!(!c.why.is_empty(), "{}: say how the threshold was chosen", c.name);
+            for j in c.jobs(Path::new("/tmp")) {
+                j.train_args(false);
+            }
+        }
+    }
+}

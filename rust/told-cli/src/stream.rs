@@ -1,0 +1,88 @@
+//! Live rerun recordings: `told train --rerun FILE.rrd` (or `--rerun-connect ADDR`) starts the
+//! sink `lightzero_adapter/rerun_sink.py` (compiled into the binary, run by the project's Python
+//! as `python -c`, so it needs rerun-sdk but not the package) and the run's writer pipes its
+//! records to it as JSON lines (`told_core::results::RunWriter::stream_to`). The sink must say
+//! `ready` before training starts, so a missing or broken rerun fails the command at once.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, Stdio};
+
+use anyhow::{Context, bail};
+
+/// Where the recording goes.
+#[derive(Clone, Debug)]
+pub enum Target {
+    /// An `.rrd` file.
+    Save(PathBuf),
+    /// A running viewer (`rerun`), e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
+}
+
+impl Target {
+    /// `--rerun FILE` / `--rerun-connect ADDR` (at most one of them).
+    pub fn from_args(save: Option<PathBuf>, connect: Option<String>) -> anyhow::Result<Option<Self>> {
+        match (save, connect) {
+            (Some(_), Some(_)) => bail!("give --rerun FILE.rrd or --rerun-connect ADDR, not both"),
+            (Some(p), None) => Ok(Some(Target::Save(p))),
+            (None, Some(a)) => Ok(Some(Target::Connect(a))),
+            (None, None) => Ok(None),
+        }
+    }
+
+    /// The arguments that pass this target on to another `told train`.
+    pub fn train_args(&self) -> Vec<String> {
+        match self {
+            Target::Save(p) => vec!["--rerun".into(), p.display().to_string()],
+            Target::Connect(a) => vec!["--rerun-connect".into(), a.clone()],
+        }
+    }
+}
+
+/// The sink's source, `lightzero_adapter/rerun_sink.py` (also used by `scripts/to_rrd.py`).
+const SINK: &str = include_str!("../../../lightzero_adapter/rerun_sink.py");
+
+/// The running sink process.
+pub struct Sink {
+    child: Child,
+}
+
+/// Starts the sink for a recording called `name` (one entity tree per run inside it) and
+/// returns it with the pipe to write records into.
+pub fn start(target: &Target, name: &str) -> anyhow::Result<(Sink, ChildStdin)> {
+    let py = told_envs::oracle::project_python();
+    let mut cmd = Command::new(&py);
+    cmd.args(["-c", SINK, "--name", name]);
+    match target {
+        Target::Save(p) => cmd.arg("--save").arg(p),
+        Target::Connect(a) => cmd.arg("--connect").arg(a),
+    };
+    let hint = "the rerun stream needs the project's Python environment (eval \"$(scripts/bootstrap.sh --env)\")";
+    let mut child = cmd
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("cannot start the rerun sink with `{}`; {hint}", py.display()))?;
+    let stdout = child.stdout.take().expect("piped stdout");
+    let mut line = String::new();
+    let ready = BufReader::new(stdout).read_line(&mut line).is_ok() && line.trim() == "ready";
+    if !ready {
+        let _ = child.kill();
+        let status = child.wait().ok();
+        bail!("the rerun sink (lightzero_adapter/rerun_sink.py on `{}`) did not start (exit {status:?}, said {:?}); {hint}", py.display(), line.trim());
+    }
+    let stdin = child.stdin.take().expect("piped stdin");
+    Ok((Sink { child }, stdin))
+}
+
+impl Sink {
+    /// Waits for the sink to write out the recording (call after the stream is closed).
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        let status = self.child.wait().context("waiting for the rerun sink")?;
+        if !status.success() {
+            bail!("the rerun sink failed ({status}); the run's files are complete");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,597 @@
+//! `told sweep SPEC.toml...`: every (algorithm, task, setting, seed) of experiment specs
+//! (`benchmarks/*.toml`, described in `benchmarks/README.md`), one `told train` process a run, on
+//! a local pool sized to the machine or on a Ray cluster.
+//!
+//! A run whose folder holds a complete `run.json` matching the job (algo, env, seed, steps,
+//! preset, eval cadence and every key the spec sets) is skipped; an interrupted one is resumed
+//! from its checkpoint (`told train --resume`), or started again when it has none yet; a
+//! complete run that does not match is an error naming the difference (delete the folder, or
+//! point the spec's `out` elsewhere).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use told_core::config::Config;
+
+use crate::stream::Target;
+
+/// Run parameters: the spec's `[run]` table (the paper's settings, `--profile full`), with the
+/// `[quick]` table's keys on top for `--profile quick`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    /// Algorithms (`told train --algo`).
+    pub algos: Option<Vec<String>>,
+    /// Env ids.
+    pub tasks: Option<Vec<String>>,
+    /// Config preset.
+    pub preset: Option<String>,
+    /// Run seeds.
+    pub seeds: Option<Vec<u64>>,
+    /// Env steps a run.
+    pub steps: Option<u64>,
+    /// Evaluate every this many env steps.
+    pub eval_every: Option<u64>,
+    /// Episodes an evaluation.
+    pub eval_episodes: Option<usize>,
+    /// Config overrides for every run (each setting's come after).
+    pub set: Option<Vec<String>>,
+    /// dm_control action repeat.
+    pub action_repeat: Option<usize>,
+    /// Where the runs go: `<out>/<variant>/seed_<N>` (default `results/<profile>/<name>`).
+    pub out: Option<String>,
+    /// What a reader of the figure must know about this profile (e.g. "10k steps, not 100k").
+    pub note: Option<String>,
+}
+
+impl Params {
+    fn over(&self, top: &Params) -> Params {
+        Params {
+            algos: top.algos.clone().or_else(|| self.algos.clone()),
+            tasks: top.tasks.clone().or_else(|| self.tasks.clone()),
+            preset: top.preset.clone().or_else(|| self.preset.clone()),
+            seeds: top.seeds.clone().or_else(|| self.seeds.clone()),
+            steps: top.steps.or(self.steps),
+            eval_every: top.eval_every.or(self.eval_every),
+            eval_episodes: top.eval_episodes.or(self.eval_episodes),
+            set: top.set.clone().or_else(|| self.set.clone()),
+            action_repeat: top.action_repeat.or(self.action_repeat),
+            out: top.out.clone().or_else(|| self.out.clone()),
+            note: top.note.clone().or_else(|| self.note.clone()),
+        }
+    }
+}
+
+/// One ablation setting: a name (the variant's folder) and its config overrides.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setting {
+    pub name: String,
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// A label for plots (default: the name; read by `lightzero_adapter.plots`).
+    #[allow(dead_code)]
+    pub label: Option<String>,
+    /// Config overrides of this setting under `--profile quick` only (after `set`).
+    #[serde(default)]
+    pub quick_set: Vec<String>,
+}
+
+/// An experiment spec file. `figure`, `title`, `description`, `plot` and `claims` are read by
+/// `lightzero_adapter.plots` (figures and the report); they are declared here so that a
+/// misspelt key is refused.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+pub struct Spec {
+    pub name: String,
+    pub figure: Option<String>,
+    pub title: Option<String>,
+    #[serde(default)]
+    pub description: String,
+    pub run: Params,
+    pub quick: Option<Params>,
+    #[serde(default)]
+    pub settings: Vec<Setting>,
+    pub plot: Option<toml::Value>,
+    #[serde(default)]
+    pub claims: Vec<toml::Value>,
+}
+
+/// `full` (the spec's `[run]`) or `quick` (`[run]` with `[quick]` on top).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Profile {
+    Quick,
+    Full,
+}
+
+impl Profile {
+    fn name(self) -> &'static str {
+        match self {
+            Profile::Quick => "quick",
+            Profile::Full => "full",
+        }
+    }
+}
+
+/// Reads and checks a spec file.
+pub fn read_spec(path: &Path) -> anyhow::Result<Spec> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let spec: Spec = toml::from_str(&text).with_context(|| format!("{} is not a valid experiment spec (see benchmarks/README.md)", path.display()))?;
+    Ok(spec)
+}
+
+/// One run of a sweep.
+#[derive(Clone, Debug)]
+pub struct Job {
+    /// `<spec>/<variant>/seed_<N>`, for messages.
+    pub label: String,
+    pub algo: String,
+    pub task: String,
+    pub seed: u64,
+    pub steps: u64,
+    pub preset: String,
+    pub set: Vec<String>,
+    pub eval_every: Option<u64>,
+    pub eval_episodes: Option<usize>,
+    pub action_repeat: Option<usize>,
+    pub dir: PathBuf,
+}
+
+impl Job {
+    /// The `told train` arguments of this run.
+    pub fn train_args(&self, resume: bool) -> Vec<String> {
+        let mut a: Vec<String> = vec!["train".into(), "--algo".into(), self.algo.clone(), "--env".into(), self.task.clone()];
+        a.extend(["--seed".into(), self.seed.to_string(), "--steps".into(), self.steps.to_string(), "--preset".into(), self.preset.clone()]);
+        if let Some(n) = self.eval_every {
+            a.extend(["--eval-every".into(), n.to_string()]);
+        }
+        if let Some(n) = self.eval_episodes {
+            a.extend(["--eval-episodes".into(), n.to_string()]);
+        }
+        if let Some(n) = self.action_repeat {
+            a.extend(["--action-repeat".into(), n.to_string()]);
+        }
+        for s in &self.set {
+            a.extend(["--set".into(), s.clone()]);
+        }
+        a.extend(["--out".into(), self.dir.display().to_string(), "--quiet".into()]);
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    }
+
+    /// Whether the folder's `run.json` describes this job; `Err` names the first difference.
+    pub fn matches(&self, head: &Value) -> Result<(), String> {
+        let c = &head["config"];
+        let same = |what: &str, have: &Value, want: Value| if *have == want { Ok(()) } else { Err(format!("{what} is {have}, the spec says {want}")) };
+        same("algo", &c["algo"], json!(self.algo))?;
+        same("env", &c["env"], json!(self.task))?;
+        same("seed", &c["seed"], json!(self.seed))?;
+        same("steps", &c["steps"], json!(self.steps))?;
+        same("preset", &c["preset"], json!(self.preset))?;
+        let want = self.resolved_config().map_err(|e| e.to_string())?;
+        let mut keys: Vec<String> = self.set.iter().filter_map(|s| s.split_once('=').map(|(k, _)| k.trim().to_string())).collect();
+        keys.extend(["eval_every".into(), "eval_episodes".into()]);
+        for k in keys {
+            same(&format!("config key {k}"), &c["agent"][&k], want[&k].clone())?;
+        }
+        Ok(())
+    }
+
+    fn resolved_config(&self) -> anyhow::Result<Value> {
+        let mut cfg = Config::preset(&self.preset)?;
+        if let Some(n) = self.eval_every {
+            cfg.set(&format!("eval_every={n}"))?;
+        }
+        if let Some(n) = self.eval_episodes {
+            cfg.set(&format!("eval_episodes={n}"))?;
+        }
+        cfg.apply(&self.set)?;
+        Ok(serde_json::to_value(cfg)?)
+    }
+}
+
+/// The folder name of a task (`dmc:dog-run` -> `dmc_dog-run`).
+pub fn task_dir(task: &str) -> String {
+    task.replace(':', "_")
+}
+
+/// Every job of `spec` under `profile`, in a stable order.
+pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
+    let p = match (profile, &spec.quick) {
+        (Profile::Quick, Some(q)) => spec.run.over(q),
+        _ => spec.run.clone(),
+    };
+    let need = |what: &str| format!("spec {}: [run] needs `{what}`", spec.name);
+    let algos = p.algos.clone().context(need("algos"))?;
+    let tasks = p.tasks.clone().context(need("tasks"))?;
+    let seeds = p.seeds.clone().context(need("seeds"))?;
+    let steps = p.steps.context(need("steps"))?;
+    let preset = p.preset.clone().unwrap_or_else(|| "tdmpc2".into());
+    let out = PathBuf::from(p.out.clone().unwrap_or_else(|| format!("results/{}/{}", profile.name(), spec.name)));
+    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![] }];
+    let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
+    let mut names = std::collections::BTreeSet::new();
+    let mut out_jobs = Vec::new();
+    for algo in &algos {
+        for task in &tasks {
+            for s in settings {
+                let mut parts = Vec::new();
+                if algos.len() > 1 {
+                    parts.push(algo.clone());
+                }
+                if tasks.len() > 1 {
+                    parts.push(task_dir(task));
+                }
+                if settings.len() > 1 || parts.is_empty() {
+                    parts.push(s.name.clone());
+                }
+                let variant = parts.join("_");
+                if !names.insert(variant.clone()) {
+                    bail!("spec {}: two settings make the variant folder '{variant}'", spec.name);
+                }
+                let mut set = p.set.clone().unwrap_or_default();
+                set.extend(s.set.iter().cloned());
+                if profile == Profile::Quick {
+                    set.extend(s.quick_set.iter().cloned());
+                }
+                for &seed in &seeds {
+                    let job = Job {
+                        label: format!("{}/{variant}/seed_{seed}", spec.name),
+                        algo: algo.clone(),
+                        task: task.clone(),
+                        seed,
+                        steps,
+                        preset: preset.clone(),
+                        set: set.clone(),
+                        eval_every: p.eval_every,
+                        eval_episodes: p.eval_episodes,
+                        action_repeat: p.action_repeat,
+                        dir: out.join(&variant).join(format!("seed_{seed}")),
+                    };
+                    job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
+                    out_jobs.push(job);
+                }
+            }
+        }
+    }
+    Ok(out_jobs)
+}
+
+/// What a job's folder says should happen.
+#[derive(Debug, PartialEq, Eq)]
+pub enum State {
+    /// Complete and matching: skip.
+    Done,
+    /// Interrupted with a checkpoint: resume.
+    Resume,
+    /// Nothing usable there: start (the folder is cleared first).
+    Fresh,
+}
+
+/// Reads a job's folder.
+pub fn state(job: &Job) -> anyhow::Result<State> {
+    let run_json = job.dir.join("run.json");
+    if !run_json.exists() {
+        return Ok(State::Fresh);
+    }
+    let head: Value = serde_json::from_str(&std::fs::read_to_string(&run_json)?).with_context(|| format!("reading {}", run_json.display()))?;
+    if let Err(diff) = job.matches(&head) {
+        bail!("{} holds a different run ({diff}); delete it to rerun, or set the spec's `out` elsewhere", job.dir.display());
+    }
+    if head["status"] == "complete" {
+        Ok(State::Done)
+    } else if job.dir.join("checkpoint").join("loop.json").exists() {
+        Ok(State::Resume)
+    } else {
+        Ok(State::Fresh)
+    }
+}
+
+/// How a job went.
+#[derive(Debug)]
+pub struct Outcome {
+    pub job: Job,
+    pub ok: bool,
+    pub log: PathBuf,
+}
+
+/// Options of one sweep execution.
+pub struct RunOptions<'a> {
+    /// Parallel runs on the local pool.
+    pub jobs: usize,
+    /// `Some(address)`: run on Ray instead (`local` starts a local Ray instance).
+    pub ray: Option<&'a str>,
+    /// Stream every run to rerun as well.
+    pub rerun: Option<&'a Target>,
+    /// List the jobs and their state; run nothing.
+    pub dry_run: bool,
+}
+
+/// Runs every job not yet complete; returns the outcomes of those it ran (skipped ones are
+/// reported, not returned). Fails only for a spec or folder problem before anything runs.
+pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome>> {
+    let mut todo = Vec::new();
+    let (mut done, mut resume) = (0, 0);
+    for job in all {
+        match state(job)? {
+            State::Done => done += 1,
+            State::Resume => {
+                resume += 1;
+                todo.push((job.clone(), true));
+            }
+            State::Fresh => todo.push((job.clone(), false)),
+        }
+    }
+    let at = match opts.ray {
+        Some(a) => format!("on Ray ({a})"),
+        None => format!("{} at a time", opts.jobs),
+    };
+    eprintln!("==> {} runs: {done} complete, {resume} to resume, {} to start; {at}", all.len(), todo.len() - resume);
+    if opts.dry_run {
+        for (job, r) in &todo {
+            eprintln!("    {} {}: told {}", if *r { "resume" } else { "start " }, job.label, job.train_args(*r).join(" "));
+        }
+        return Ok(vec![]);
+    }
+    for (job, r) in &todo {
+        if !*r && job.dir.exists() {
+            std::fs::remove_dir_all(&job.dir).with_context(|| format!("clearing {}", job.dir.display()))?;
+        }
+        std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
+    }
+    let told = std::env::current_exe().context("the told binary's path")?;
+    match opts.ray {
+        None => Ok(run_local(&told, &todo, opts.jobs.max(1), opts.rerun)),
+        Some(addr) => run_ray(&told, &todo, addr, opts.rerun),
+    }
+}
+
+fn argv(job: &Job, resume: bool, rerun: Option<&Target>) -> Vec<String> {
+    let mut a = job.train_args(resume);
+    if let Some(t) = rerun {
+        let t = match t {
+            // One recording file a run, beside its other files.
+            Target::Save(_) => Target::Save(job.dir.join("run.rrd")),
+            Target::Connect(a) => Target::Connect(a.clone()),
+        };
+        a.extend(t.train_args());
+    }
+    a
+}
+
+fn log_path(job: &Job) -> PathBuf {
+    job.dir.join("sweep.log")
+}
+
+fn finished(job: &Job) -> bool {
+    std::fs::read_to_string(job.dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .is_some_and(|h| h["status"] == "complete")
+}
+
+fn run_local(told: &Path, todo: &[(Job, bool)], parallel: usize, rerun: Option<&Target>) -> Vec<Outcome> {
+    let mut queue = todo.iter();
+    let mut running: Vec<(Child, &Job, Instant)> = Vec::new();
+    let mut outcomes = Vec::new();
+    let total = todo.len();
+    loop {
+        while running.len() < parallel {
+            let Some((job, resume)) = queue.next() else { break };
+            let log = log_path(job);
+            let spawned = std::fs::OpenOptions::new().create(true).append(true).open(&log).and_then(|f| {
+                let err = f.try_clone()?;
+                Command::new(told).args(argv(job, *resume, rerun)).stdin(Stdio::null()).stdout(f).stderr(err).spawn()
+            });
+            match spawned {
+                Ok(child) => {
+                    eprintln!("    start {}{}", job.label, if *resume { " (resuming)" } else { "" });
+                    running.push((child, job, Instant::now()));
+                }
+                Err(e) => {
+                    eprintln!("    FAILED to start {}: {e}", job.label);
+                    outcomes.push(Outcome { job: job.clone(), ok: false, log });
+                }
+            }
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let mut i = 0;
+        while i < running.len() {
+            match running[i].0.try_wait() {
+                Ok(None) => i += 1,
+                status => {
+                    let (_, job, t0) = running.swap_remove(i);
+                    let ok = matches!(status, Ok(Some(s)) if s.success()) && finished(job);
+                    let secs = t0.elapsed().as_secs_f64();
+                    outcomes.push(Outcome { job: job.clone(), ok, log: log_path(job) });
+                    let what = if ok { "done  " } else { "FAILED" };
+                    eprintln!("[{}/{total}] {what} {} ({secs:.0} s){}", outcomes.len(), job.label, if ok { String::new() } else { format!(", see {}", log_path(job).display()) });
+                }
+            }
+        }
+    }
+    outcomes
+}
+
+/// The Ray driver: one task (1 CPU) a run, each running `told train` in the submitting
+/// directory (the cluster's nodes must see it and the binary at the same paths).
+const RAY_DRIVER: &str = include_str!("ray_driver.py");
+
+fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, rerun: Option<&Target>) -> anyhow::Result<Vec<Outcome>> {
+    let cwd = std::env::current_dir()?;
+    let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
+    let jobs: Vec<Value> = todo
+        .iter()
+        .map(|(job, resume)| {
+            let mut a = vec![told.display().to_string()];
+            a.extend(argv(job, *resume, rerun));
+            json!({"label": job.label, "argv": a, "log": abs(&log_path(job))})
+        })
+        .collect();
+    let request = json!({"address": address, "cwd": cwd, "jobs": jobs});
+    let req_path = std::env::temp_dir().join(format!("told-ray-{}.json", std::process::id()));
+    std::fs::write(&req_path, serde_json::to_vec(&request)?)?;
+    let py = told_envs::oracle::project_python();
+    let t0 = Instant::now();
+    let status = Command::new(&py)
+        .arg("-c")
+        .arg(RAY_DRIVER)
+        .arg(&req_path)
+        .status()
+        .with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()))?;
+    let _ = std::fs::remove_file(&req_path);
+    if !status.success() && todo.iter().all(|(j, _)| !finished(j)) {
+        bail!("the Ray driver failed ({status}) before any run finished; see its message above");
+    }
+    eprintln!("==> Ray runs finished in {:.0} s", t0.elapsed().as_secs_f64());
+    Ok(todo.iter().map(|(job, _)| Outcome { job: job.clone(), ok: finished(job), log: log_path(job) }).collect())
+}
+
+/// Prints the failures (if any) and turns them into the command's error.
+pub fn report(outcomes: &[Outcome]) -> anyhow::Result<()> {
+    let failed: Vec<&Outcome> = outcomes.iter().filter(|o| !o.ok).collect();
+    if failed.is_empty() {
+        return Ok(());
+    }
+    for o in &failed {
+        eprintln!("    failed: {} (log: {})", o.job.label, o.log.display());
+    }
+    bail!("{} of {} runs failed", failed.len(), outcomes.len())
+}
+
+/// `told sweep`.
+pub fn sweep_cmd(specs: &[PathBuf], profile: Profile, opts: &RunOptions<'_>) -> anyhow::Result<()> {
+    let mut all = Vec::new();
+    let mut dirs: BTreeMap<PathBuf, Job> = BTreeMap::new();
+    for path in specs {
+        let spec = read_spec(path)?;
+        for job in jobs(&spec, profile)? {
+            // Specs may share runs (the same folder and command): run those once.
+            match dirs.get(&job.dir) {
+                Some(other) if other.train_args(false) == job.train_args(false) => continue,
+                Some(other) => bail!("runs {} and {} would both write {} with different settings", other.label, job.label, job.dir.display()),
+                None => {
+                    dirs.insert(job.dir.clone(), job.clone());
+                }
+            }
+            all.push(job);
+        }
+    }
+    let t0 = Instant::now();
+    let outcomes = execute(&all, opts)?;
+    if !opts.dry_run {
+        eprintln!("==> sweep finished in {:.0} s", t0.elapsed().as_secs_f64());
+    }
+    report(&outcomes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPEC: &str = r#"
+name = "demo"
+figure = "4a"
+[run]
+algos = ["tdmpc2"]
+tasks = ["Pendulum-v1"]
+preset = "cpu"
+seeds = [0, 1, 2, 3, 4]
+steps = 100000
+eval_every = 2000
+set = ["horizon=3"]
+[quick]
+seeds = [0, 1]
+steps = 3000
+out = "results/x"
+[[settings]]
+name = "mppi"
+set = ["mpc=true"]
+[[settings]]
+name = "no_mppi"
+set = ["mpc=false"]
+quick_set = ["utd=2"]
+[plot]
+anything = "goes"
+"#;
+
+    #[test]
+    fn jobs_cover_settings_and_seeds_per_profile() {
+        let spec: Spec = toml::from_str(SPEC).unwrap();
+        let full = jobs(&spec, Profile::Full).unwrap();
+        assert_eq!(full.len(), 10);
+        assert_eq!(full[0].dir, PathBuf::from("results/full/demo/mppi/seed_0"));
+        assert_eq!((full[0].steps, full[0].eval_every), (100000, Some(2000)));
+        let quick = jobs(&spec, Profile::Quick).unwrap();
+        assert_eq!(quick.len(), 4);
+        assert_eq!(quick[3].dir, PathBuf::from("results/x/no_mppi/seed_1"));
+        assert_eq!(quick[3].set, ["horizon=3", "mpc=false", "utd=2"]);
+        assert_eq!(full[9].set, ["horizon=3", "mpc=false"]);
+        let args = quick[0].train_args(true).join(" ");
+        assert!(args.contains("--set horizon=3 --set mpc=true") && args.ends_with("--quiet --resume"), "{args}");
+    }
+
+    #[test]
+    fn every_committed_spec_makes_its_jobs() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benchmarks");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if path.extension().is_none_or(|e| e != "toml") || name == "regression.toml" {
+                continue;
+            }
+            let spec = read_spec(&path).unwrap();
+            for profile in [Profile::Quick, Profile::Full] {
+                assert!(!jobs(&spec, profile).unwrap_or_else(|e| panic!("{name}: {e:#}")).is_empty(), "{name}");
+            }
+            n += 1;
+        }
+        assert!(n >= 12, "the figure specs and the beyond-the-paper specs, found {n}");
+    }
+
+    #[test]
+    fn bad_specs_are_refused_clearly() {
+        let err = toml::from_str::<Spec>("name = \"x\"\n[run]\nalgoz = [1]\n").unwrap_err().to_string();
+        assert!(err.contains("algoz"), "{err}");
+        let spec: Spec = toml::from_str("name = \"x\"\n[run]\nalgos = [\"tdmpc2\"]\ntasks = [\"Pendulum-v1\"]\nseeds = [0]\nsteps = 10\nset = [\"nope=1\"]\n").unwrap();
+        let err = format!("{:#}", jobs(&spec, Profile::Full).unwrap_err());
+        assert!(err.contains("nope"), "{err}");
+    }
+
+    #[test]
+    fn folder_state_skip_resume_fresh_and_mismatch() {
+        let dir = std::env::temp_dir().join(format!("told-sweep-state-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let spec: Spec = toml::from_str(&SPEC.replace("results/x", dir.to_str().unwrap())).unwrap();
+        let job = jobs(&spec, Profile::Quick).unwrap().remove(0);
+        assert_eq!(state(&job).unwrap(), State::Fresh);
+        std::fs::create_dir_all(job.dir.join("checkpoint")).unwrap();
+        let mut agent = serde_json::to_value(job.resolved_config().unwrap()).unwrap();
+        let mut head = json!({"status": "running", "config": {"algo": "tdmpc2", "env": "Pendulum-v1", "seed": 0, "steps": 3000, "preset": "cpu", "agent": agent}});
+        std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
+        assert_eq!(state(&job).unwrap(), State::Fresh, "no checkpoint yet");
+        std::fs::write(job.dir.join("checkpoint/loop.json"), "{}").unwrap();
+        assert_eq!(state(&job).unwrap(), State::Resume);
+        head["status"] = json!("complete");
+        std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
+        assert_eq!(state(&job).unwrap(), State::Done);
+        agent["horizon"] = json!(5);
+        head["config"]["agent"] = agent;
+        std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
+        let err = state(&job).unwrap_err().to_string();
+        assert!(err.contains("horizon") && err.contains("delete it"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

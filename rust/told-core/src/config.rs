@@ -82,7 +82,9 @@ pub struct Config {
     pub utd: f64,
     /// Steps n of the TD target: the discounted sum of n real rewards, then gamma^n times the
     /// target value at the n-th next observation (fewer steps at an episode's end; none past a
-    /// termination). 1 is TD-MPC2's one-step target.
+    /// termination). 1 is TD-MPC2's one-step target. The `zero` preset uses 5: on CartPole-v0
+    /// TOLD-ZERO with 1 step never reached 195 in 2,000 env steps (3 seeds), with 5 steps it
+    /// reached 200 by 250-500 steps and held it (2 seeds, eval every 250 steps x 10 episodes).
     pub td_steps: i64,
 
     // ---- planning (MPPI) ----
@@ -230,7 +232,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
     ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
-    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1"),
+    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1, 5-step TD targets"),
 ];
 
 impl Config {
@@ -261,6 +263,7 @@ impl Config {
                 c = Config::preset("cpu")?;
                 c.seed_steps = Some(250);
                 c.tau = 0.1;
+                c.td_steps = 5;
             }
             _ => {
                 let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();

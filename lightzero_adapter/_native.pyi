@@ -1,5 +1,6 @@
 """Type stubs for ``lightzero_adapter._native`` (the Rust extension, rust/told-py)."""
 
+import os
 from typing import Any, Literal, TypedDict, final
 
 import numpy as np
@@ -48,3 +49,67 @@ def registry() -> list[tuple[str, str]]:
 
 def suggest(id: str) -> list[str]:
     """Named ids close to ``id``, closest first."""
+
+@final
+class NativeAgent:
+    """A told agent (rust/told-core): ``tdmpc2`` (continuous actions in [-1, 1]^A), ``told`` or
+    ``told-zero`` (discrete actions 0..n), behind the ``Agent`` trait ``told train`` drives.
+
+    Call ``act``, then per env step ``observe`` and ``update(env_step)``: the agent keeps its
+    replay buffer, seed phase and update schedule. Unknown algorithms, presets, config keys
+    or bad values raise ValueError naming the valid ones; a wrong observation or action shape
+    raises ValueError naming the expected one; libtorch failures RuntimeError.
+    """
+
+    def __init__(
+        self,
+        algo: Literal["tdmpc2", "told", "told-zero"],
+        obs_dim: int,
+        n_actions: int,
+        episode_length: int,
+        seed: int,
+        preset: str = "cpu",
+        overrides: list[str] = ...,
+        device: str = "cpu",
+    ) -> None: ...
+    @property
+    def name(self) -> Literal["tdmpc2", "told", "told-zero"]: ...
+    @property
+    def discrete(self) -> bool: ...
+    @property
+    def obs_dim(self) -> int: ...
+    @property
+    def n_actions(self) -> int: ...
+    @property
+    def updates(self) -> int:
+        """Gradient updates made so far."""
+    @property
+    def seed_steps(self) -> int:
+        """Random-action steps before learning."""
+    @property
+    def utd(self) -> float:
+        """Updates per env step after the seed phase."""
+    def act(self, obs: npt.NDArray[np.float32], t0: list[bool], eval: bool = False) -> npt.NDArray[np.float32] | npt.NDArray[np.int64]:
+        """float32 ``(batch, n_actions)`` in [-1, 1] (tdmpc2) or int64 ``(batch,)`` for obs ``(batch, obs_dim)``."""
+    def observe(
+        self,
+        obs: npt.NDArray[np.float32],
+        action: npt.ArrayLike,
+        reward: float,
+        next_obs: npt.NDArray[np.float32],
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """One training transition; ``obs`` and ``next_obs`` of shape ``(1, obs_dim)``."""
+    def update(self, env_step: int) -> str | None:
+        """The updates owed at env step ``env_step``; the last logged metrics as JSON, if any."""
+    def save(self, dir: str | os.PathLike[str]) -> None: ...
+    def load(self, dir: str | os.PathLike[str]) -> None: ...
+    def describe(self) -> str:
+        """The resolved config, derived values and parameter count (JSON)."""
+
+def config_keys() -> list[str]:
+    """The config keys ``overrides`` may set."""
+
+def preset_config(preset: str = "cpu", overrides: list[str] = ...) -> str:
+    """A preset's resolved config, overrides applied (JSON)."""

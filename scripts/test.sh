@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every test of told: the Rust tests of the workspace and the Python tests in tests/.
+# Runs every test of told: the Rust tests of the workspace and the Python tests in tests/
+# (tests/lightzero in the LightZero environment of scripts/bootstrap.sh --lightzero).
 # Calls scripts/bootstrap.sh first (a no-op in seconds when everything is built).
 #
 # The Rust tests build in the release profile, so they share the bootstrap's release build
@@ -27,5 +28,12 @@ fi
 if [ "$python" = 1 ]; then
   echo "==> Python tests (pytest tests/)"
   python -m pytest tests/ "$@" || status=1
+  # DI-engine / LightZero pin gymnasium 0.28 and numpy<2: their tests run in the second environment.
+  echo "==> LightZero tests (pytest tests/lightzero in the environment of bootstrap.sh --lightzero)"
+  if bash scripts/bootstrap.sh --lightzero; then
+    (eval "$(scripts/bootstrap.sh --env --lightzero)" && TOLD_REQUIRE_LIGHTZERO=1 python -m pytest tests/lightzero "$@") || status=1
+  else
+    status=1
+  fi
 fi
 exit $status

@@ -1,10 +1,14 @@
-//! `lightzero_adapter._native`: the Rust envs (and later agents) for Python.
+//! `lightzero_adapter._native`: the Rust envs and agents for Python.
 //!
 //! [`NativeEnv`] wraps any env `told_envs::make` builds (native Rust ports, and, through
 //! the host interpreter, gymnasium and dm_control tasks). `lightzero_adapter.envs`
-//! puts a `gymnasium.Env` face on it.
+//! puts a `gymnasium.Env` face on it. [`NativeAgent`](agent::NativeAgent) wraps told-core's
+//! agents (tdmpc2, told, told-zero) behind the `Agent` trait; `lightzero_adapter.policy`
+//! puts a DI-engine policy face on it. libtorch is not linked with an rpath: the package's
+//! `__init__` imports torch first, which loads the wheel's libtorch into the process.
 use pyo3::prelude::*;
 
+mod agent;
 mod env;
 
 #[pymodule]
@@ -13,5 +17,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::NativeEnv>()?;
     m.add_function(wrap_pyfunction!(env::registry, m)?)?;
     m.add_function(wrap_pyfunction!(env::suggest, m)?)?;
+    m.add_class::<agent::NativeAgent>()?;
+    m.add_function(wrap_pyfunction!(agent::config_keys, m)?)?;
+    m.add_function(wrap_pyfunction!(agent::preset_config, m)?)?;
     Ok(())
 }

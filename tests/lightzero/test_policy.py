@@ -1,0 +1,157 @@
+"""The told DI-engine policy: collect / evaluate / learn cycles through DI-engine's workers on
+LightZero's own envs, its state round trip, and its errors.
+
+Runs in the LightZero environment (see conftest.py). Small agents (the cpu preset with a
+short seed phase) so a cycle takes seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from easydict import EasyDict
+
+from lightzero_adapter import _native
+from lightzero_adapter.train import load_config, train
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ["seed_steps=20", "batch_size=8", "buffer_size=1000"]
+
+
+def _configs(name: str, **told: int) -> tuple[EasyDict, EasyDict]:
+    main, create = load_config(ROOT / "benchmarks" / "lightzero" / name)
+    main.policy.overrides = list(main.policy.overrides) + SMALL
+    main.told = EasyDict(told)
+    return main, create
+
+
+def _rows(run: Path) -> list[dict[str, str]]:
+    with open(run / "eval.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize(
+    ("config", "lo", "hi"),
+    [("pendulum_tdmpc2_no_mppi_config.py", -16.28 * 200, 0.0), ("cartpole_v0_told_config.py", 1.0, 200.0)],
+)
+def test_a_short_collect_evaluate_learn_cycle_on_lightzeros_env(tmp_path: Path, config: str, lo: float, hi: float) -> None:
+    main, create = _configs(config, max_env_step=40, eval_every=20, eval_episodes=2)
+    rows = train(main, create, seed=3, out=tmp_path / "run", quiet=True)
+    assert [r["step"] for r in rows] == [0, 20, 40]
+    assert all(r["episodes"] == 2 and lo <= r["reward_min"] <= r["reward_max"] <= hi for r in rows)
+    head = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert head["status"] == "complete" and head["seed"] == 3
+    # told train's schedule: 20 random steps, 20 updates at their end, then 1 per env step
+    assert head["seed_steps"] == 20 and head["utd"] == 1.0
+    assert head["updates"] == 20 + 20
+    assert head["env_type"] == create.env.type
+    assert [r["step"] for r in _rows(tmp_path / "run")] == ["0", "20", "40"]
+    assert list(_rows(tmp_path / "run")[0]) == [
+        "step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s",
+    ]
+
+
+def test_told_zero_runs_through_the_same_pipeline(tmp_path: Path) -> None:
+    main, create = _configs("cartpole_v0_told_zero_config.py", max_env_step=25, eval_every=25, eval_episodes=1)
+    main.policy.overrides = list(main.policy.overrides) + ["simulations=4"]
+    rows = train(main, create, seed=0, out=tmp_path / "run", quiet=True)
+    assert [r["step"] for r in rows] == [0, 25]
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["updates"] == 20 + 5
+
+
+def _policy(**policy: Any) -> Any:
+    from ding.config import compile_config
+    from ding.policy import create_policy
+
+    main, create = _configs("pendulum_tdmpc2_no_mppi_config.py")
+    main.pop("told")
+    main.policy.update(policy)
+    create.env.type = "told_pendulum"
+    create.env.import_names = ["lightzero_adapter.ding_envs"]
+    cfg = compile_config(main, seed=0, auto=True, create_cfg=create, save_cfg=False)
+    return create_policy(cfg.policy, enable_field=["learn", "collect", "eval"])
+
+
+def _obs(o: np.ndarray, t: int) -> dict[str, Any]:
+    return {"observation": o, "action_mask": None, "to_play": -1, "timestep": t}
+
+
+def test_the_learn_state_round_trips(tmp_path: Path) -> None:
+    from ding.envs import BaseEnvTimestep
+
+    a = _policy()
+    rng = np.random.default_rng(0)
+    data = []
+    for t in range(30):
+        o, n = rng.normal(size=3).astype(np.float32), rng.normal(size=3).astype(np.float32)
+        out = a.collect_mode.forward({0: _obs(o, t)})
+        assert out[0]["action"].shape == (1,) and -1 <= float(out[0]["action"][0]) <= 1
+        ts = BaseEnvTimestep(_obs(n, t + 1), np.array([-1.0], np.float32), False, {"terminated": False, "truncated": False})
+        data.append(a.collect_mode.process_transition(_obs(o, t), out[0], ts))
+    info = a.learn_mode.forward(data)
+    assert info["updates"] == 20 + 10 and info["env_step"] == 30
+    assert set(a.learn_mode.monitor_vars()) <= set(info)
+    state = a.learn_mode.state_dict()
+    b = _policy(seed=1)
+    probe = {i: _obs(rng.normal(size=3).astype(np.float32), 0) for i in range(3)}
+    before = b.eval_mode.forward(probe)
+    b.learn_mode.load_state_dict(state)
+    ea, eb = a.eval_mode.forward(probe), b.eval_mode.forward(probe)
+    for i in probe:
+        np.testing.assert_array_equal(ea[i]["action"], eb[i]["action"])
+    assert any(not np.array_equal(before[i]["action"], eb[i]["action"]) for i in probe)
+    assert b.agent.updates == 30
+    with pytest.raises(ValueError, match="not a told policy state"):
+        b.learn_mode.load_state_dict({"model": {}})
+
+
+def test_lightzeros_done_only_envs_get_truncation_from_the_step_count() -> None:
+    from ding.envs import BaseEnvTimestep
+
+    p = _policy()
+    o = np.zeros(3, np.float32)
+    out = {"action": np.zeros(1, np.float32)}
+    at_limit = p.collect_mode.process_transition(_obs(o, 199), out, BaseEnvTimestep(_obs(o, 200), np.zeros(1), True, {}))
+    early = p.collect_mode.process_transition(_obs(o, 9), out, BaseEnvTimestep(_obs(o, 10), np.zeros(1), True, {}))
+    assert (at_limit["terminated"], at_limit["truncated"]) == (False, True)
+    assert (early["terminated"], early["truncated"]) == (True, False)
+
+
+def test_bad_policy_config_names_the_fix() -> None:
+    with pytest.raises(ValueError, match=r"policy.algo 'sac' is not one of \['tdmpc2', 'told', 'told-zero'\]"):
+        _policy(algo="sac")
+    with pytest.raises(ValueError, match="needs a discrete action space.*use tdmpc2"):
+        _policy(algo="told")
+    with pytest.raises(ValueError, match="unknown config key.*horizn"):
+        _policy(overrides=["horizn=5"])
+    with pytest.raises(ValueError, match="unknown preset 'tiny'"):
+        _policy(preset="tiny")
+
+
+def test_the_native_agent_checks_shapes() -> None:
+    agent = _native.NativeAgent("tdmpc2", 3, 1, 200, 0, overrides=SMALL)
+    with pytest.raises(ValueError, match=r"shape \(batch, 3\)"):
+        agent.act(np.zeros((1, 4), np.float32), [True])
+    with pytest.raises(ValueError, match="t0 has 2 flags for 1 observations"):
+        agent.act(np.zeros((1, 3), np.float32), [True, False])
+    z = np.zeros((1, 3), np.float32)
+    with pytest.raises(ValueError, match=r"expected 1 floats in \[-1, 1\]"):
+        agent.observe(z, np.zeros(2, np.float32), 0.0, z, False, False)
+    with pytest.raises(ValueError, match="unknown algorithm 'ppo'"):
+        _native.NativeAgent("ppo", 3, 1, 200, 0)
+
+
+def test_train_entry_point_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from lightzero_adapter.train import main
+
+    assert main(["--config", str(tmp_path / "nope.py")]) == 2
+    assert "no config file" in capsys.readouterr().err
+    bad = tmp_path / "bad.py"
+    bad.write_text("main_config = {}\n")
+    assert main(["--config", str(bad)]) == 2
+    assert "defines no create_config" in capsys.readouterr().err

@@ -1,0 +1,33 @@
+"""LightZero's own algorithms on told's protocol (lightzero_adapter.sez): a tiny run end to end.
+
+Runs in the LightZero environment (see conftest.py).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from lightzero_adapter import sez
+from lightzero_adapter.results import read_eval_csv
+
+
+def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path: Path) -> None:
+    rows = sez.run("pendulum", seed=1, max_env_step=400, out=tmp_path / "run", eval_every=200, eval_episodes=2, quiet=True)
+    assert [r["step"] for r in rows] == [0, 200, 400]
+    assert all(r["episodes"] == 2 and -16.28 * 200 <= r["reward_min"] <= r["reward_max"] <= 0 for r in rows)
+    assert [r["step"] for r in read_eval_csv(tmp_path / "run" / "eval.csv")] == [0, 200, 400]
+    head = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert head["zoo_config"].endswith("pendulum_cont_sampled_efficientzero_config")
+    assert head["replay_ratio"] == 0.25 and head["env_steps"] == 400
+    # one 200-step episode per collect; with <= batch_size (256) transitions LightZero makes no update
+    assert head["changes"]["policy.n_episode"] == {"zoo": 8, "here": 1}
+    assert head["updates"] == 50 and head["update_to_data"] == 0.125
+    assert head["status"] == "complete"
+
+
+def test_an_unknown_pair_names_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="--env pendulum --algo sampled_efficientzero"):
+        sez.zoo_config("pendulum", "alphazero")

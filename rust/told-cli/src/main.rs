@@ -312,18 +312,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
         Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, quiet, rerun, rerun_connect, env_opts } => {
             let rerun = stream::Target::from_args(rerun, rerun_connect)?;
-            let mut cfg = Config::preset(&preset)?;
-            if let Some(n) = eval_every {
-                cfg.set(&format!("eval_every={n}"))?;
-            }
-            if let Some(n) = eval_episodes {
-                cfg.set(&format!("eval_episodes={n}"))?;
-            }
-            cfg.apply(&set)?;
-            if cfg.visit_temperature_steps == 0 {
-                // The visit temperature anneals over the whole run unless told otherwise.
-                cfg.visit_temperature_steps = steps;
-            }
+            let cfg = sweep::run_config(&preset, eval_every, eval_episodes, &set, steps)?;
             if threads < 1 {
                 bail!("--threads must be at least 1");
             }

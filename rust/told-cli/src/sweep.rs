@@ -80,6 +80,14 @@ pub struct Setting {
     /// Config overrides of this setting under `--profile quick` only (after `set`).
     #[serde(default)]
     pub quick_set: Vec<String>,
+    /// `false`: not run under `--profile quick` (to keep it CPU-sized; its folder name stays
+    /// the same, and the report says which claims could not be checked).
+    #[serde(default = "yes")]
+    pub quick: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// An experiment spec file. `figure`, `title`, `description`, `plot` and `claims` are read by
@@ -177,26 +185,55 @@ impl Job {
         same("steps", &c["steps"], json!(self.steps))?;
         same("preset", &c["preset"], json!(self.preset))?;
         let want = self.resolved_config().map_err(|e| e.to_string())?;
-        let mut keys: Vec<String> = self.set.iter().filter_map(|s| s.split_once('=').map(|(k, _)| k.trim().to_string())).collect();
-        keys.extend(["eval_every".into(), "eval_episodes".into()]);
-        for k in keys {
-            same(&format!("config key {k}"), &c["agent"][&k], want[&k].clone())?;
+        // Every config key, so that a run made before a preset changed is not taken for a run of
+        // the new one. A key an older run.json lacks was added since, with a default that keeps
+        // the old behaviour: the run had the default. Bookkeeping keys are not compared.
+        let Some(have) = c["agent"].as_object() else { return Err("its config has no agent table".into()) };
+        let mut default = Config::default();
+        derive(&mut default, self.steps);
+        let default = serde_json::to_value(default).map_err(|e| e.to_string())?;
+        for (k, w) in want.as_object().into_iter().flatten() {
+            if IGNORED_KEYS.contains(&k.as_str()) {
+                continue;
+            }
+            match have.get(k) {
+                Some(v) => same(&format!("config key {k}"), v, w.clone())?,
+                None => same(&format!("config key {k} (absent: the default)"), &default[k], w.clone())?,
+            }
         }
         Ok(())
     }
 
     fn resolved_config(&self) -> anyhow::Result<Value> {
-        let mut cfg = Config::preset(&self.preset)?;
-        if let Some(n) = self.eval_every {
-            cfg.set(&format!("eval_every={n}"))?;
-        }
-        if let Some(n) = self.eval_episodes {
-            cfg.set(&format!("eval_episodes={n}"))?;
-        }
-        cfg.apply(&self.set)?;
-        Ok(serde_json::to_value(cfg)?)
+        Ok(serde_json::to_value(run_config(&self.preset, self.eval_every, self.eval_episodes, &self.set, self.steps)?)?)
     }
 }
+
+/// The config `told train` runs with: the preset, the eval cadence, the `--set` overrides, and
+/// what is derived from the run's length.
+pub fn run_config(preset: &str, eval_every: Option<u64>, eval_episodes: Option<usize>, set: &[String], steps: u64) -> anyhow::Result<Config> {
+    let mut cfg = Config::preset(preset)?;
+    if let Some(n) = eval_every {
+        cfg.set(&format!("eval_every={n}"))?;
+    }
+    if let Some(n) = eval_episodes {
+        cfg.set(&format!("eval_episodes={n}"))?;
+    }
+    cfg.apply(set)?;
+    derive(&mut cfg, steps);
+    Ok(cfg)
+}
+
+/// The config values derived from the run's length.
+fn derive(cfg: &mut Config, steps: u64) {
+    if cfg.visit_temperature_steps == 0 {
+        // The visit temperature anneals over the whole run unless told otherwise.
+        cfg.visit_temperature_steps = steps;
+    }
+}
+
+/// Config keys that do not change what a run learns: a run that differs only in these is reused.
+const IGNORED_KEYS: [&str; 2] = ["checkpoint_every", "log_every"];
 
 /// The folder name of a task (`dmc:dog-run` -> `dmc_dog-run`).
 pub fn task_dir(task: &str) -> String {
@@ -216,7 +253,7 @@ pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
     let steps = p.steps.context(need("steps"))?;
     let preset = p.preset.clone().unwrap_or_else(|| "tdmpc2".into());
     let out = PathBuf::from(p.out.clone().unwrap_or_else(|| format!("results/{}/{}", profile.name(), spec.name)));
-    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![] }];
+    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true }];
     let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
     let mut names = std::collections::BTreeSet::new();
     let mut out_jobs = Vec::new();
@@ -236,6 +273,9 @@ pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
                 let variant = parts.join("_");
                 if !names.insert(variant.clone()) {
                     bail!("spec {}: two settings make the variant folder '{variant}'", spec.name);
+                }
+                if profile == Profile::Quick && !s.quick {
+                    continue;
                 }
                 let mut set = p.set.clone().unwrap_or_default();
                 set.extend(s.set.iter().cloned());
@@ -320,8 +360,18 @@ pub struct RunOptions<'a> {
 pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome>> {
     let mut todo = Vec::new();
     let (mut done, mut resume) = (0, 0);
+    // A folder that holds a different run is reported and left alone; the other runs go on.
+    let mut conflicts = Vec::new();
     for job in all {
-        match state(job)? {
+        let st = match state(job) {
+            Ok(st) => st,
+            Err(e) => {
+                eprintln!("    NOT RUN {}: {e:#}", job.label);
+                conflicts.push(Outcome { job: job.clone(), ok: false, log: job.dir.join("run.json") });
+                continue;
+            }
+        };
+        match st {
             State::Done => done += 1,
             State::Resume => {
                 resume += 1;
@@ -334,12 +384,13 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         Some(a) => format!("on Ray ({a})"),
         None => format!("{} at a time", opts.jobs),
     };
-    eprintln!("==> {} runs: {done} complete, {resume} to resume, {} to start; {at}", all.len(), todo.len() - resume);
+    let blocked = if conflicts.is_empty() { String::new() } else { format!(", {} blocked by a different run", conflicts.len()) };
+    eprintln!("==> {} runs: {done} complete, {resume} to resume, {} to start{blocked}; {at}", all.len(), todo.len() - resume);
     if opts.dry_run {
         for (job, r) in &todo {
             eprintln!("    {} {}: told {}", if *r { "resume" } else { "start " }, job.label, job.train_args(*r).join(" "));
         }
-        return Ok(vec![]);
+        return Ok(conflicts);
     }
     for (job, r) in &todo {
         if !*r && job.dir.exists() {
@@ -348,10 +399,12 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
     }
     let told = std::env::current_exe().context("the told binary's path")?;
-    match opts.ray {
-        None => Ok(run_local(&told, &todo, opts.jobs.max(1), opts.rerun)),
-        Some(addr) => run_ray(&told, &todo, addr, opts.rerun),
-    }
+    let mut outcomes = match opts.ray {
+        None => run_local(&told, &todo, opts.jobs.max(1), opts.rerun),
+        Some(addr) => run_ray(&told, &todo, addr, opts.rerun)?,
+    };
+    outcomes.extend(conflicts);
+    Ok(outcomes)
 }
 
 fn argv(job: &Job, resume: bool, rerun: Option<&Target>) -> Vec<String> {
@@ -522,6 +575,10 @@ set = ["mpc=true"]
 name = "no_mppi"
 set = ["mpc=false"]
 quick_set = ["utd=2"]
+[[settings]]
+name = "slow"
+set = ["horizon=10"]
+quick = false
 [plot]
 anything = "goes"
 "#;
@@ -530,11 +587,12 @@ anything = "goes"
     fn jobs_cover_settings_and_seeds_per_profile() {
         let spec: Spec = toml::from_str(SPEC).unwrap();
         let full = jobs(&spec, Profile::Full).unwrap();
-        assert_eq!(full.len(), 10);
+        assert_eq!(full.len(), 15);
+        assert_eq!(full[14].dir, PathBuf::from("results/full/demo/slow/seed_4"));
         assert_eq!(full[0].dir, PathBuf::from("results/full/demo/mppi/seed_0"));
         assert_eq!((full[0].steps, full[0].eval_every), (100000, Some(2000)));
         let quick = jobs(&spec, Profile::Quick).unwrap();
-        assert_eq!(quick.len(), 4);
+        assert_eq!(quick.len(), 4, "the slow setting is not run under quick");
         assert_eq!(quick[3].dir, PathBuf::from("results/x/no_mppi/seed_1"));
         assert_eq!(quick[3].set, ["horizon=3", "mpc=false", "utd=2"]);
         assert_eq!(full[9].set, ["horizon=3", "mpc=false"]);
@@ -578,7 +636,7 @@ anything = "goes"
         let job = jobs(&spec, Profile::Quick).unwrap().remove(0);
         assert_eq!(state(&job).unwrap(), State::Fresh);
         std::fs::create_dir_all(job.dir.join("checkpoint")).unwrap();
-        let mut agent = serde_json::to_value(job.resolved_config().unwrap()).unwrap();
+        let agent = serde_json::to_value(job.resolved_config().unwrap()).unwrap();
         let mut head = json!({"status": "running", "config": {"algo": "tdmpc2", "env": "Pendulum-v1", "seed": 0, "steps": 3000, "preset": "cpu", "agent": agent}});
         std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
         assert_eq!(state(&job).unwrap(), State::Fresh, "no checkpoint yet");
@@ -587,11 +645,34 @@ anything = "goes"
         head["status"] = json!("complete");
         std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
         assert_eq!(state(&job).unwrap(), State::Done);
-        agent["horizon"] = json!(5);
-        head["config"]["agent"] = agent;
-        std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
+        // Bookkeeping keys may differ, and a key an older run.json lacks is not compared.
+        let write = |agent: &Value| {
+            let mut h = head.clone();
+            h["config"]["agent"] = agent.clone();
+            std::fs::write(job.dir.join("run.json"), h.to_string()).unwrap();
+        };
+        let mut older = agent.clone();
+        older["checkpoint_every"] = json!(1);
+        older.as_object_mut().unwrap().remove("lr");
+        write(&older);
+        assert_eq!(state(&job).unwrap(), State::Done, "lr is the default's");
+        older.as_object_mut().unwrap().remove("batch_size");
+        write(&older);
         let err = state(&job).unwrap_err().to_string();
-        assert!(err.contains("horizon") && err.contains("delete it"), "{err}");
+        assert!(err.contains("config key batch_size (absent: the default) is 256, the spec says 64"), "{err}");
+        // A key the spec sets, and a preset key it does not (the preset changed since the run).
+        for (key, value) in [("horizon", json!(5)), ("lr", json!(1.0))] {
+            let mut changed = agent.clone();
+            changed[key] = value;
+            write(&changed);
+            let err = state(&job).unwrap_err().to_string();
+            assert!(err.contains(&format!("config key {key}")) && err.contains("delete it"), "{err}");
+        }
+        // Such a folder is reported as a failed run; it does not stop the sweep's other runs.
+        let other = Job { dir: dir.join("other"), ..job.clone() };
+        let out = execute(&[job.clone(), other], &RunOptions { jobs: 1, ray: None, rerun: None, dry_run: true }).unwrap();
+        assert_eq!(out.len(), 1);
+        assert!(!out[0].ok && out[0].job.dir == job.dir);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,0 +1,295 @@
+"""lightzero_adapter.plots on small synthetic run folders: the statistics, the claim verdicts,
+the figures and the report."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("told_plots", ROOT / "lightzero_adapter" / "plots.py")
+plots = importlib.util.module_from_spec(_spec)
+sys.modules["told_plots"] = plots  # the module alone: no torch, no extension module
+_spec.loader.exec_module(plots)
+
+
+def write_run(d: Path, seed: int, steps: list[int], returns: list[float], status: str = "complete") -> None:
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "run.json").write_text(json.dumps({"seed": seed, "status": status, "config": {"seed": seed}}))
+    rows = ["step,reward,seed,reward_std,reward_min,reward_max,episodes,wall_s"]
+    rows += [f"{s},{r},{seed},0,{r},{r},5,{i}" for i, (s, r) in enumerate(zip(steps, returns))]
+    (d / "eval.csv").write_text("\n".join(rows) + "\n")
+
+
+STEPS = [0, 250, 500, 750, 1000]
+#: variant -> per-seed curves. "fast" reaches 195 at 250 on every seed and holds it; "slow"
+#: reaches 195 only at the last evaluation; "flat" never learns.
+CURVES = {
+    "fast": [[10, 200, 200, 200, 200], [12, 196, 200, 198, 200], [9, 200, 199, 200, 200]],
+    "slow": [[10, 20, 40, 80, 195], [11, 22, 41, 90, 196], [9, 18, 39, 70, 199]],
+    "flat": [[10, 11, 9, 10, 12], [9, 10, 12, 11, 10], [11, 9, 10, 10, 11]],
+}
+
+SPEC = """
+name = "demo"
+figure = "7"
+title = "Demo: three settings"
+
+[run]
+algos = ["told-zero"]
+tasks = ["CartPole-v0"]
+preset = "paper"
+seeds = [0, 1, 2, 3, 4]
+steps = 10_000
+
+[quick]
+seeds = [0, 1, 2]
+steps = 1000
+out = "{out}"
+note = "3 seeds, 1k env steps"
+
+[[settings]]
+name = "fast"
+label = "fast learner"
+[[settings]]
+name = "slow"
+[[settings]]
+name = "flat"
+[[settings]]
+name = "never_run"
+[[settings]]
+name = "big"
+quick = false
+
+[plot]
+[[plot.reference]]
+label = "paper, demo"
+file = "ref.csv"
+[[plot.runs]]
+label = "other harness"
+dir = "other/sez"
+
+[[claims]]
+claim = "fast reaches 195 by 300"
+test = "reaches"
+variants = ["fast"]
+threshold = 195
+by = 300
+[[claims]]
+claim = "slow reaches 195 by 300"
+test = "reaches"
+variants = ["slow"]
+threshold = 195
+by = 300
+[[claims]]
+claim = "fast holds 195"
+test = "holds"
+variants = ["fast"]
+threshold = 195
+[[claims]]
+claim = "slow holds 195"
+test = "holds"
+variants = ["slow"]
+threshold = 195
+[[claims]]
+claim = "flat is the lowest"
+test = "lowest"
+variants = ["flat", "fast", "slow"]
+[[claims]]
+claim = "fast and slow end alike"
+test = "similar"
+variants = ["fast", "slow"]
+[[claims]]
+claim = "flat stays below 100"
+test = "below"
+variants = ["flat"]
+threshold = 100
+[[claims]]
+claim = "fast improves"
+test = "improves"
+variants = ["fast"]
+[[claims]]
+claim = "fast is faster than the paper"
+test = "faster_than_reference"
+variants = ["fast"]
+reference = "paper, demo"
+threshold = 195
+[[claims]]
+claim = "needs runs we do not have"
+test = "reaches"
+variants = ["never_run"]
+threshold = 1
+[[claims]]
+claim = "flat is lower than fast and big"
+test = "lowest"
+variants = ["flat", "fast", "big"]
+[[claims]]
+claim = "big and fast end alike, and so do fast and slow"
+test = "similar"
+variants = ["big", "fast"]
+also = [["fast", "slow"]]
+[[claims]]
+claim = "big reaches 1"
+test = "reaches"
+variants = ["big"]
+threshold = 1
+[[claims]]
+claim = "not measurable here"
+test = "untested"
+why = "needs other runs"
+"""
+
+
+@pytest.fixture()
+def demo(tmp_path: Path):
+    out = tmp_path / "runs"
+    for name, curves in CURVES.items():
+        for seed, ys in enumerate(curves):
+            write_run(out / name / f"seed_{seed}", seed, STEPS, ys)
+    # The paper's reference curve reaches 195 only at step 800.
+    (tmp_path / "ref.csv").write_text("Step,Return\n0,10\n400,100\n800,200\n1200,30\n")
+    for seed in (0, 1):
+        write_run(tmp_path / "other" / "sez" / f"seed_{seed}", seed, STEPS, [10, 20, 30, 40, 50])
+    spec_path = tmp_path / "demo.toml"
+    spec_path.write_text(SPEC.format(out=out.as_posix()))
+    spec = plots.load_runs(plots.load_spec(spec_path, "quick"))
+    return tmp_path, spec
+
+
+def test_loading_follows_the_sweep_layout(demo):
+    _, spec = demo
+    names = [v.name for v in spec.variants]
+    assert names == ["fast", "slow", "flat"], "never_run has no folder"
+    fast = spec.variants[0]
+    assert fast.label == "fast learner" and fast.n == 3 and fast.complete == 3
+    np.testing.assert_array_equal(fast.steps, STEPS)
+    np.testing.assert_allclose(fast.mean(), np.mean(CURVES["fast"], axis=0))
+    np.testing.assert_allclose(fast.final(), np.mean(np.array(CURVES["fast"])[:, -plots.FINAL_EVALS:], axis=1))
+
+
+def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
+    write_run(tmp_path / "v" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
+    write_run(tmp_path / "v" / "seed_1", 1, [0, 500], [5, 6], status="running")
+    v = plots.load_variant(tmp_path / "v")
+    np.testing.assert_array_equal(v.steps, [0, 500])
+    np.testing.assert_allclose(v.mean(), [3, 4])
+    assert (v.n, v.complete) == (2, 1)
+
+
+def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():
+    rng = np.random.default_rng(0)
+    spread = np.array([[0.0, 0.0], [10.0, 1.0], [20.0, 2.0], [30.0, 3.0]])
+    lo, hi = plots.bootstrap_band(spread, rng)
+    mean = spread.mean(axis=0)
+    assert np.all(lo <= mean) and np.all(mean <= hi)
+    assert np.all(lo >= spread.min(axis=0)) and np.all(hi <= spread.max(axis=0))
+    assert (hi - lo)[0] > 5 * (hi - lo)[1], "ten times the spread, a much wider band"
+    lo, hi = plots.bootstrap_band(np.full((3, 2), 7.0), rng)
+    np.testing.assert_allclose([lo, hi], 7.0)
+
+
+def test_iqm_is_rliables_interquartile_mean_with_a_ci():
+    x = np.array([1.0, 2.0, 3.0, 4.0, 100.0, -50.0, 5.0, 6.0])
+    out = plots.iqm_with_ci({"a": x, "b": np.full(4, 3.0)}, reps=500)
+    m, lo, hi = out["a"]
+    assert m == pytest.approx(stats.trim_mean(x, 0.25))
+    assert lo <= m <= hi and hi - lo > 0
+    assert out["b"] == pytest.approx((3.0, 3.0, 3.0))
+
+
+def test_first_reach_and_first_held():
+    s = np.array([0, 1, 2, 3, 4, 5])
+    assert plots.first_reach(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1
+    assert plots.first_reach(s, np.zeros(6), 5) is None
+    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1, "4 of 5 from step 1 on"
+    s8 = np.arange(8)
+    assert plots.first_held(s8, np.array([0, 5, 1, 1, 6, 6, 6, 6]), 5) == 4, "5 of 7 is too few"
+    assert plots.first_held(s, np.array([0, 6, 6, 6, 6, 0]), 5) is None, "the last evaluation fell"
+    assert plots.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5) is None, "two evaluations show no holding"
+    assert plots.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5, min_evals=2) == 4
+
+
+def test_claim_verdicts(demo):
+    root, spec = demo
+    verdicts = {c["claim"]: plots.check_claim(c, spec, root) for c in spec.claims}
+    holds = {k: v.holds for k, v in verdicts.items()}
+    assert holds == {
+        "fast reaches 195 by 300": "holds",
+        "slow reaches 195 by 300": "does not hold",
+        "fast holds 195": "holds",
+        "slow holds 195": "does not hold",
+        "flat is the lowest": "holds",
+        "fast and slow end alike": "does not hold",
+        "flat stays below 100": "holds",
+        "fast improves": "holds",
+        "fast is faster than the paper": "holds",
+        "needs runs we do not have": "not run",
+        "flat is lower than fast and big": "holds",
+        "big and fast end alike, and so do fast and slow": "does not hold",
+        "big reaches 1": "not run",
+        "not measurable here": "not tested",
+    }
+    assert spec.skipped == ["big"]
+    for claim in ("flat is lower than fast and big", "big and fast end alike, and so do fast and slow", "big reaches 1"):
+        assert "(big: not run under --quick)" in verdicts[claim].text, verdicts[claim].text
+    assert "fast learner" in verdicts["big and fast end alike, and so do fast and slow"].text
+    assert "at 250" in verdicts["fast reaches 195 by 300"].text
+    assert "at 1,000" in verdicts["slow reaches 195 by 300"].text
+    assert "paper, demo at 800" in verdicts["fast is faster than the paper"].text
+    assert "never_run" in verdicts["needs runs we do not have"].text
+
+
+def test_similar_and_min_steps(demo):
+    root, spec = demo
+    same = plots.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "fast"]}, spec, root)
+    assert same.holds == "holds" and "overlap" in same.text
+    short = plots.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "slow"], "min_steps": 40_000}, spec, root)
+    assert short.holds == "inconclusive" and "40,000" in short.text
+    with pytest.raises(ValueError, match="unknown claim test 'nope'"):
+        plots.check_claim({"claim": "x", "test": "nope", "variants": ["fast"]}, spec, root)
+
+
+def test_extra_runs_and_figure(demo):
+    root, spec = demo
+    extra = plots.extra_runs(spec, root)
+    assert [(v.label, v.n) for v in extra] == [("other harness", 2)]
+    png = plots.plot_spec(spec, root / "figs" / "fig7.png", root)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.stat().st_size > 20_000
+
+
+def test_main_writes_every_figure_and_the_report(demo, monkeypatch):
+    root, spec = demo
+    other = root / "beyond.toml"
+    other.write_text(textwrap.dedent(f"""
+        name = "beyond_demo"
+        [run]
+        algos = ["told-zero"]
+        tasks = ["Acrobot-v1"]
+        seeds = [0]
+        steps = 10
+        out = "{(root / 'none').as_posix()}"
+        [[claims]]
+        claim = "learns Acrobot"
+        test = "reaches"
+        variants = ["*"]
+        threshold = -100
+        """))
+    monkeypatch.chdir(root)
+    (root / "extra.md").write_text("\n## Wall time\n\n42 minutes\n")
+    assert plots.main([str(spec.path), str(other), "--profile", "quick", "--figures", "figs", "--report", "README.md", "--append", "extra.md"]) == 0
+    assert (root / "figs" / "fig7.png").stat().st_size > 20_000
+    assert (root / "figs" / "beyond_demo.png").stat().st_size > 5_000, "a figure even without runs"
+    report = (root / "README.md").read_text()
+    assert "| [7](figs/fig7.png) | fast reaches 195 by 300 () |" in report
+    assert "**does not hold**" in report and "**not run**" in report
+    assert "| [beyond_demo](figs/beyond_demo.png) | learns Acrobot |" in report
+    assert "| fast learner | 3 (3) | 1,000 |" in report
+    assert report.rstrip().endswith("42 minutes")

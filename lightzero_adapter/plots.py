@@ -20,6 +20,8 @@ import argparse
 import csv
 import json
 import re
+import shutil
+import subprocess
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -111,12 +113,13 @@ class Variant:
         return self.returns.mean(axis=0)
 
 
-def load_variant(vdir: Path, name: str | None = None, label: str | None = None) -> Variant | None:
-    """Reads `vdir/seed_*/eval.csv`; the curves are cut to the evaluation steps all seeds have."""
+def load_variant(vdir: Path, name: str | None = None, label: str | None = None, exclude: frozenset[Path] = frozenset()) -> Variant | None:
+    """Reads `vdir/seed_*/eval.csv` (but the run folders in `exclude`); the curves are cut to the
+    evaluation steps all seeds have."""
     runs = []
     complete = 0
     for run in sorted(vdir.glob("seed_*"), key=lambda p: int(p.name.split("_")[1]) if p.name.split("_")[1].isdigit() else 0):
-        if not (run / "eval.csv").exists():
+        if not (run / "eval.csv").exists() or run.resolve() in exclude:
             continue
         rows = read_eval(run / "eval.csv")
         if not rows:
@@ -221,6 +224,8 @@ class Spec:
     variants: list[Variant] = field(default_factory=list)
     #: Variants this profile does not run (settings with `quick = false` under quick).
     skipped: list[str] = field(default_factory=list)
+    #: Run folders left out because they hold a run other than the spec's: (folder, why).
+    excluded: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def slug(self) -> str:
@@ -266,10 +271,26 @@ def load_spec(path: Path, profile: str) -> Spec:
     return Spec(Path(path), raw["name"], raw.get("figure"), raw.get("title", raw["name"]), params, raw.get("settings", []), raw.get("plot", {}), raw.get("claims", []), profile)
 
 
-def load_runs(spec: Spec) -> Spec:
+def sweep_status(spec: Spec, told: str | None = None) -> list[dict] | None:
+    """`told sweep SPEC --status`: each run's folder and state ("different" when the folder holds
+    a run that does not match the spec, e.g. one made before its preset changed); None without
+    a `told` binary (then every run folder is read)."""
+    told = told or shutil.which("told")
+    if not told:
+        return None
+    out = subprocess.run([told, "sweep", str(spec.path), "--profile", spec.profile, "--status"], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"told sweep {spec.path} --status failed: {out.stderr.strip()}")
+    return [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
+
+
+def load_runs(spec: Spec, status: list[dict] | None = None) -> Spec:
+    """Reads the spec's runs; `status` (`sweep_status`) leaves out folders holding other runs."""
     names = variant_names(spec.params, spec.settings, spec.profile)
     spec.skipped = [n for n, _, _ in _variants(spec.params, spec.settings) if n not in dict(names)]
-    spec.variants = [v for name, label in names if (v := load_variant(spec.out / name, name, label))]
+    spec.excluded = [(s["dir"], s["why"]) for s in status or [] if s["state"] == "different"]
+    exclude = frozenset(Path(d).resolve() for d, _ in spec.excluded)
+    spec.variants = [v for name, label in names if (v := load_variant(spec.out / name, name, label, exclude))]
     return spec
 
 
@@ -536,6 +557,9 @@ def write_report(specs: list[Spec], figures: dict[str, Path], out: Path, profile
             text += "\n"
         else:
             text += "No runs yet.\n\n"
+        if s.excluded:
+            text += f"Left out: {len(s.excluded)} run folders that hold a run other than this spec's (`told sweep {s.path.as_posix()} --status`):\n\n"
+            text += "".join(f"- {why}\n" for _, why in s.excluded) + "\n"
         text += f"![{s.title}]({rel(figures[s.slug])})\n"
     text += extra
     out.write_text(text)
@@ -549,8 +573,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figures", type=Path, default=Path("results/figures"))
     ap.add_argument("--report", type=Path, default=None, help="write the claims report here (Markdown)")
     ap.add_argument("--append", type=Path, default=None, help="a Markdown file appended to the report")
+    ap.add_argument("--no-status", action="store_true", help="read every run folder, without asking `told sweep --status` which match their spec")
     args = ap.parse_args(argv)
-    specs = [load_runs(load_spec(p, args.profile)) for p in args.specs]
+    specs = []
+    for p in args.specs:
+        spec = load_spec(p, args.profile)
+        status = None if args.no_status else sweep_status(spec)
+        if status is None and not args.no_status:
+            print("plots: no told binary on PATH: every run folder is read, matching its spec or not", file=sys.stderr)
+        specs.append(load_runs(spec, status))
     figures = {}
     for s in specs:
         figures[s.slug] = plot_spec(s, args.figures / f"{s.slug}.png")

@@ -174,6 +174,18 @@ def test_loading_follows_the_sweep_layout(demo):
     np.testing.assert_allclose(fast.final(), np.mean(np.array(CURVES["fast"])[:, -plots.FINAL_EVALS:], axis=1))
 
 
+def test_folders_holding_other_runs_are_left_out(demo):
+    _, spec = demo
+    bad = spec.out / "fast" / "seed_1"
+    status = [{"dir": str(bad), "state": "different", "why": "seed_1 holds a different run (td_steps)"}, {"dir": str(spec.out / "slow" / "seed_0"), "state": "complete", "why": ""}]
+    spec = plots.load_runs(spec, status)
+    fast = spec.variants[0]
+    assert fast.seeds == [0, 2]
+    np.testing.assert_allclose(fast.mean(), np.mean(np.array(CURVES["fast"])[[0, 2]], axis=0))
+    assert spec.variants[1].n == 3
+    assert spec.excluded == [(str(bad), "seed_1 holds a different run (td_steps)")]
+
+
 def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
     write_run(tmp_path / "v" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
     write_run(tmp_path / "v" / "seed_1", 1, [0, 500], [5, 6], status="running")
@@ -284,7 +296,7 @@ def test_main_writes_every_figure_and_the_report(demo, monkeypatch):
         """))
     monkeypatch.chdir(root)
     (root / "extra.md").write_text("\n## Wall time\n\n42 minutes\n")
-    assert plots.main([str(spec.path), str(other), "--profile", "quick", "--figures", "figs", "--report", "README.md", "--append", "extra.md"]) == 0
+    assert plots.main([str(spec.path), str(other), "--profile", "quick", "--figures", "figs", "--report", "README.md", "--append", "extra.md", "--no-status"]) == 0
     assert (root / "figs" / "fig7.png").stat().st_size > 20_000
     assert (root / "figs" / "beyond_demo.png").stat().st_size > 5_000, "a figure even without runs"
     report = (root / "README.md").read_text()

@@ -128,6 +128,10 @@ enum Command {
         /// List the runs and what would happen to each; run nothing.
         #[arg(long)]
         dry_run: bool,
+        /// Print each run's folder and state as JSON lines (complete, resume, start, or different:
+        /// the folder holds another run); run nothing. `lightzero_adapter.plots` reads it.
+        #[arg(long)]
+        status: bool,
         /// Stream every run live to a rerun recording, run.rrd in its folder ...
         #[arg(long)]
         rerun: bool,
@@ -323,8 +327,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
             train_cmd(&run, &out, resume, quiet, rerun.as_ref())
         }
-        Command::Sweep { specs, profile, jobs, ray, dry_run, rerun, rerun_connect } => {
+        Command::Sweep { specs, profile, jobs, ray, dry_run, status, rerun, rerun_connect } => {
             let rerun = stream::Target::from_args(rerun.then(|| PathBuf::from("run.rrd")), rerun_connect)?;
+            if status {
+                return sweep::status_cmd(&specs, profile);
+            }
             let opts = sweep::RunOptions { jobs: jobs.unwrap_or_else(cores), ray: ray.as_deref(), rerun: rerun.as_ref(), dry_run };
             sweep::sweep_cmd(&specs, profile, &opts)
         }

@@ -523,6 +523,27 @@ pub fn report(outcomes: &[Outcome]) -> anyhow::Result<()> {
     bail!("{} of {} runs failed", failed.len(), outcomes.len())
 }
 
+/// One `told sweep --status` line: `{"label", "dir", "state", "why"}`.
+pub fn status_of(job: &Job) -> Value {
+    let (st, why) = match state(job) {
+        Ok(State::Done) => ("complete", String::new()),
+        Ok(State::Resume) => ("resume", String::new()),
+        Ok(State::Fresh) => ("start", String::new()),
+        Err(e) => ("different", format!("{e:#}")),
+    };
+    json!({"label": job.label, "dir": job.dir, "state": st, "why": why})
+}
+
+/// `told sweep --status`: one JSON line a run.
+pub fn status_cmd(specs: &[PathBuf], profile: Profile) -> anyhow::Result<()> {
+    for path in specs {
+        for job in jobs(&read_spec(path)?, profile)? {
+            println!("{}", status_of(&job));
+        }
+    }
+    Ok(())
+}
+
 /// `told sweep`.
 pub fn sweep_cmd(specs: &[PathBuf], profile: Profile, opts: &RunOptions<'_>) -> anyhow::Result<()> {
     let mut all = Vec::new();
@@ -640,6 +661,7 @@ anything = "goes"
         let mut head = json!({"status": "running", "config": {"algo": "tdmpc2", "env": "Pendulum-v1", "seed": 0, "steps": 3000, "preset": "cpu", "agent": agent}});
         std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
         assert_eq!(state(&job).unwrap(), State::Fresh, "no checkpoint yet");
+        assert_eq!(status_of(&job)["state"], "start");
         std::fs::write(job.dir.join("checkpoint/loop.json"), "{}").unwrap();
         assert_eq!(state(&job).unwrap(), State::Resume);
         head["status"] = json!("complete");
@@ -656,10 +678,14 @@ anything = "goes"
         older.as_object_mut().unwrap().remove("lr");
         write(&older);
         assert_eq!(state(&job).unwrap(), State::Done, "lr is the default's");
+        assert_eq!(status_of(&job)["state"], "complete");
         older.as_object_mut().unwrap().remove("batch_size");
         write(&older);
         let err = state(&job).unwrap_err().to_string();
         assert!(err.contains("config key batch_size (absent: the default) is 256, the spec says 64"), "{err}");
+        let st = status_of(&job);
+        assert_eq!(st["state"], "different");
+        assert!(st["why"].as_str().unwrap().contains("batch_size"), "{st}");
         // A key the spec sets, and a preset key it does not (the preset changed since the run).
         for (key, value) in [("horizon", json!(5)), ("lr", json!(1.0))] {
             let mut changed = agent.clone();

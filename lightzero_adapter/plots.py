@@ -33,6 +33,9 @@ import numpy as np
 FINAL_EVALS = 3
 #: Bootstrap resamples.
 REPS = 2000
+#: A return is held from the first evaluation at or above it after which at least this share of
+#: the evaluations stay at or above it (as scripts/summarize_runs.py's default).
+HOLD = 0.9
 
 
 # --------------------------------------------------------------------------------------------
@@ -194,7 +197,7 @@ def first_reach(steps: np.ndarray, values: np.ndarray, threshold: float) -> floa
     return float(steps[hit[0]]) if len(hit) else None
 
 
-def first_held(steps: np.ndarray, values: np.ndarray, threshold: float, hold: float = 0.8, min_evals: int = FINAL_EVALS) -> float | None:
+def first_held(steps: np.ndarray, values: np.ndarray, threshold: float, hold: float = HOLD, min_evals: int = FINAL_EVALS) -> float | None:
     """The first step at or above `threshold` from which at least `hold` of the evaluations stay
     at or above it, the last one included, over at least `min_evals` evaluations (reaching it
     at the last evaluation alone shows no holding)."""
@@ -341,7 +344,9 @@ def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
             print(f"plots: {spec.name}: cannot read the reference {ref['file']}: {e}", file=sys.stderr)
             continue
         ours_max = max((v.steps[-1] for v in spec.variants), default=None)
-        ax.plot(s, y, linestyle="--", linewidth=1, alpha=0.8, label=f"{ref['label']} (the paper's / published curve)")
+        # In the colour of the variant it corresponds to (`variant = "..."`), when that has runs.
+        style = {"color": colors[ref["variant"]]} if ref.get("variant") in colors else {}
+        ax.plot(s, y, linestyle="--", linewidth=1, alpha=0.8, label=f"{ref['label']} (the paper's / published curve)", **style)
         if ours_max is not None and len(s) and s[-1] > 4 * ours_max:
             ax.axvline(ours_max, color="grey", linewidth=0.8, linestyle=":")
     for h in spec.plot.get("hline", []):
@@ -359,7 +364,7 @@ def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
     names = [v.name for v in spec.variants if v.name in iqm]
     for i, n in enumerate(names):
         m, lo, hi = iqm[n]
-        bx.barh(i, m - lo, left=lo, height=0.5, color=colors[n], alpha=0.5)
+        bx.barh(i, hi - lo, left=lo, height=0.5, color=colors[n], alpha=0.5)
         bx.plot([m], [i], "k|", markersize=14)
     bx.set_yticks(range(len(names)), [next(v.label for v in spec.variants if v.name == n) for n in names], fontsize=7)
     bx.set_xlabel(f"final return: IQM, 95% CI\n(mean of last {FINAL_EVALS} evals a seed)", fontsize=8)
@@ -512,8 +517,11 @@ over seeds against environment steps, with a 95% bootstrap confidence band (over
 paper's own curves (one seed each, `reference/`) are drawn dashed beside ours. Final
 performance: each seed's mean of its last {final} evaluations, aggregated as the IQM with a 95%
 stratified-bootstrap CI (rliable). A claim "holds" when our runs show it by the test named in its
-spec (`benchmarks/<figure>.toml`, `[[claims]]`); "inconclusive" when they cannot tell (too
-short, CIs overlap); "not run" when the runs are missing.
+spec (`benchmarks/<figure>.toml`, `[[claims]]`): `reaches` (the mean curve first at or above the
+threshold, by the step the claim names), `holds` (reached and held: from then on at least
+{hold:.0%} of the evaluations, the last {final} or more, stay at or above it), `similar` (the final
+IQMs' CIs overlap), `lowest` / `not_worse` / `below` / `improves` (by the IQM CIs); "inconclusive"
+when they cannot tell (too short, CIs overlap); "not run" when the runs are missing.
 
 {caveat}
 
@@ -523,15 +531,17 @@ short, CIs overlap); "not run" when the runs are missing.
 |---|---|---|---|
 """
 
-QUICK_CAVEAT = """**These are `--quick` runs**: CPU-sized presets (`cpu`, `zero`), 2-3 seeds and far fewer
-env steps than the paper (each figure's title says how many); BipedalWalker and dog-run in
-particular run a few thousand steps, enough to exercise the pipeline and nothing more. The
-paper's settings are `scripts/run_ablations.sh --full` (GPU-sized)."""
+QUICK_CAVEAT = """**These are `--quick` runs**: CPU-sized presets (`cpu`, `zero`), 1-5 seeds and far fewer
+env steps than the paper (each figure's title and section say how many and what differs);
+BipedalWalker and dog-run in particular run about a thousand steps, enough to exercise the
+pipeline and nothing more, and some ablation settings are left out. A verdict here is about
+these short runs, not the paper's settings: those are `scripts/run_ablations.sh --full`
+(GPU-sized)."""
 
 
 def write_report(specs: list[Spec], figures: dict[str, Path], out: Path, profile: str, root: Path = Path("."), extra: str = "") -> str:
     rel = lambda p: Path(p).resolve().relative_to(out.parent.resolve()).as_posix() if Path(p).resolve().is_relative_to(out.parent.resolve()) else str(p)  # noqa: E731
-    text = REPORT_HEAD.format(profile=profile, final=FINAL_EVALS, caveat=QUICK_CAVEAT if profile == "quick" else "")
+    text = REPORT_HEAD.format(profile=profile, final=FINAL_EVALS, hold=HOLD, caveat=QUICK_CAVEAT if profile == "quick" else "")
     paper = [s for s in specs if s.figure]
     beyond = [s for s in specs if not s.figure]
     for s in paper:

@@ -7,6 +7,7 @@
 #   scripts/run_ablations.sh --full  [--only FIGURE]...   the paper's settings (GPU-sized)
 #   options: --jobs N (runs at a time; default 2, or $TOLD_JOBS)   --dry-run (list the runs)
 #            --ray ADDRESS (run on a Ray cluster; `local` starts one)   --no-plots
+#            --note TEXT (a sentence for the report about the machine, e.g. that it was shared)
 #   FIGURE: 4a 4b 4c 4d 5 6 7 B, or a spec name (fig7, beyond_acrobot, ...; see benchmarks/).
 #
 # Steps: scripts/bootstrap.sh; with --quick, the random-policy baseline on every task
@@ -29,9 +30,9 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
-usage() { sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_ablations.sh: $*" >&2; exit 2; }
-mode="" only=() jobs=${TOLD_JOBS:-2} dry=0 plots=1 ray=()
+mode="" only=() jobs=${TOLD_JOBS:-2} dry=0 plots=1 ray=() note=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) mode=quick ;;
@@ -41,6 +42,7 @@ while [ $# -gt 0 ]; do
     --jobs) [ $# -ge 2 ] || die "--jobs needs a number"; jobs=$2; shift ;;
     --ray) [ $# -ge 2 ] || die "--ray needs an address (or local)"; ray=(--ray "$2"); shift ;;
     --dry-run) dry=1 ;;
+    --note) [ $# -ge 2 ] || die "--note needs a sentence"; note=$2; shift ;;
     --no-plots) plots=0 ;;
     -h|--help) usage; exit 0 ;;
     *) die "unknown argument '$1' (see --help)" ;;
@@ -119,6 +121,31 @@ if [ "$plots" = 1 ]; then
     echo "this invocation took $(( secs / 60 )) min $(( secs % 60 )) s of wall time (runs already complete are reused, not rerun:"
     echo "see \`scripts/run_ablations.sh --help\`), finished $(date -u '+%Y-%m-%d %H:%M UTC') at revision $(git rev-parse --short HEAD 2>/dev/null || echo unknown)."
     echo "Each run's own \`run.json\` records its command, machine, and start and end time."
+    [ -z "$note" ] || { echo; echo "$note"; }
+    if [ "$mode" = quick ]; then
+      echo
+      echo "## Other folders of results/"
+      echo
+      echo "Every run folder holds \`run.json\` (resolved config, git revision, seed, machine, start and end"
+      echo "time, status, peak memory), \`eval.csv\` (\`step,reward,seed,...\`) and \`train.jsonl\`; checkpoints are"
+      echo "not committed. \`scripts/to_rrd.py FOLDER --out FILE.rrd\` turns any of them into a rerun recording."
+      echo
+      echo "| folder | what |"
+      echo "|---|---|"
+      echo "| \`figures/\` | the figures above |"
+      echo "| \`quick/\` | the runs of the [quick] profiles that no committed folder holds, and the random-policy baseline on every task (\`quick/baseline.md\`, the floor every curve is read against) |"
+      for d in results/*/; do
+        d=${d%/}; n=${d#results/}
+        case "$n" in figures|quick|full) continue ;; esac
+        if [ -f "$d/README.md" ]; then
+          echo "| \`$n/\` | $(grep -m1 '^# ' "$d/README.md" | sed 's/^# //'); see its README.md |"
+        elif [ "$n" = bench ]; then
+          echo "| \`bench/\` | speed: envs (native vs gymnasium), TD-MPC2 updates and actions per preset, threads, TOLD-ZERO search (see the repository README) |"
+        else
+          echo "| \`$n/\` | runs in the result format |"
+        fi
+      done
+    fi
   } >"$extra"
   python -m lightzero_adapter.plots "${all_specs[@]}" --profile "$mode" --figures "$figures" --report "$report" --append "$extra" || failed=1
   rm -f "$extra"

@@ -220,7 +220,8 @@ def test_first_reach_and_first_held():
     s = np.array([0, 1, 2, 3, 4, 5])
     assert plots.first_reach(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1
     assert plots.first_reach(s, np.zeros(6), 5) is None
-    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1, "4 of 5 from step 1 on"
+    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 3, "4 of 5 from step 1 on is too few"
+    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5, hold=0.8) == 1
     s8 = np.arange(8)
     assert plots.first_held(s8, np.array([0, 5, 1, 1, 6, 6, 6, 6]), 5) == 4, "5 of 7 is too few"
     assert plots.first_held(s, np.array([0, 6, 6, 6, 6, 0]), 5) is None, "the last evaluation fell"

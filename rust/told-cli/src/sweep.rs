@@ -392,6 +392,9 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         }
         return Ok(conflicts);
     }
+    if todo.is_empty() {
+        return Ok(conflicts);
+    }
     for (job, r) in &todo {
         if !*r && job.dir.exists() {
             std::fs::remove_dir_all(&job.dir).with_context(|| format!("clearing {}", job.dir.display()))?;

@@ -1,0 +1,97 @@
+"""told sweep (local pool and a local Ray instance), told sweep --status, live rerun streams
+(told train --rerun) and scripts/to_rrd.py, end to end on tiny random-policy runs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+TOLD = shutil.which("told")
+RERUN = shutil.which("rerun")
+pytestmark = pytest.mark.skipif(TOLD is None, reason="needs the told binary on PATH (eval \"$(scripts/bootstrap.sh --env)\")")
+
+SPEC = """
+name = "tiny"
+[run]
+algos = ["random"]
+tasks = ["CartPole-v1"]
+seeds = [0, 1, 2]
+steps = {steps}
+eval_every = 50
+eval_episodes = 2
+out = "runs"
+"""
+
+
+def told(*args: str, cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    out = subprocess.run([TOLD, *args], cwd=cwd, capture_output=True, text=True, timeout=600)
+    if check and out.returncode != 0:
+        raise AssertionError(f"told {' '.join(args)} failed:\n{out.stdout}\n{out.stderr}")
+    return out
+
+
+def status(cwd: Path) -> dict[str, dict]:
+    out = told("sweep", "s.toml", "--status", cwd=cwd)
+    return {Path(s["dir"]).parent.name + "/" + Path(s["dir"]).name: s for s in map(json.loads, out.stdout.splitlines())}
+
+
+def test_sweep_skips_complete_runs_restarts_broken_ones_and_reports_conflicts(tmp_path):
+    (tmp_path / "s.toml").write_text(SPEC.format(steps=100))
+    assert {s["state"] for s in status(tmp_path).values()} == {"start"}
+    out = told("sweep", "s.toml", "--jobs", "2", cwd=tmp_path)
+    assert "3 runs: 0 complete, 0 to resume, 3 to start" in out.stderr
+    for seed in range(3):
+        rows = (tmp_path / f"runs/default/seed_{seed}/eval.csv").read_text().splitlines()
+        assert [r.split(",")[0] for r in rows[1:]] == ["0", "50", "100"]
+    assert {s["state"] for s in status(tmp_path).values()} == {"complete"}
+    assert "3 complete, 0 to resume, 0 to start" in told("sweep", "s.toml", cwd=tmp_path).stderr
+    # An interrupted run without a checkpoint starts again; a folder holding another run
+    # (here: seed 2 made with 50 steps) is reported and left alone, and the sweep fails.
+    run1 = tmp_path / "runs/default/seed_1/run.json"
+    run1.write_text(run1.read_text().replace('"status": "complete"', '"status": "running"'))
+    shutil.rmtree(tmp_path / "runs/default/seed_1/checkpoint", ignore_errors=True)
+    run2 = tmp_path / "runs/default/seed_2/run.json"
+    head = json.loads(run2.read_text())
+    head["config"]["steps"] = 50
+    run2.write_text(json.dumps(head))
+    st = status(tmp_path)
+    assert (st["default/seed_0"]["state"], st["default/seed_1"]["state"], st["default/seed_2"]["state"]) == ("complete", "start", "different")
+    assert "steps is 50, the spec says 100" in st["default/seed_2"]["why"]
+    out = told("sweep", "s.toml", cwd=tmp_path, check=False)
+    assert out.returncode != 0
+    assert "NOT RUN tiny/default/seed_2" in out.stderr and "delete it to rerun" in out.stderr
+    assert "done   tiny/default/seed_1" in out.stderr
+    assert json.loads(run1.read_text())["status"] == "complete"
+    assert json.loads(run2.read_text())["config"]["steps"] == 50, "left alone"
+
+
+def test_sweep_on_a_local_ray_instance(tmp_path):
+    (tmp_path / "s.toml").write_text(SPEC.format(steps=60))
+    out = told("sweep", "s.toml", "--ray", "local", cwd=tmp_path)
+    assert "on Ray" in out.stderr, out.stderr
+    for seed in range(3):
+        head = json.loads((tmp_path / f"runs/default/seed_{seed}/run.json").read_text())
+        assert head["status"] == "complete" and head["config"]["seed"] == seed
+
+
+@pytest.mark.skipif(RERUN is None, reason="needs rerun-sdk's rerun command (scripts/requirements.txt)")
+def test_live_rerun_stream_and_to_rrd(tmp_path):
+    told("train", "--algo", "random", "--env", "CartPole-v1", "--seed", "3", "--steps", "100", "--eval-every", "50",
+         "--eval-episodes", "2", "--out", "runs/a/seed_3", "--quiet", "--rerun", "live.rrd", cwd=tmp_path)
+    told("train", "--algo", "random", "--env", "Pendulum-v1", "--seed", "4", "--steps", "100", "--eval-every", "50",
+         "--eval-episodes", "1", "--out", "runs/b/seed_4", "--quiet", cwd=tmp_path)
+    subprocess.run([sys.executable, str(ROOT / "scripts/to_rrd.py"), "runs", "--out", "all.rrd"], cwd=tmp_path, check=True, timeout=300)
+    for rrd, runs in (("live.rrd", None), ("all.rrd", ["a/seed_3", "b/seed_4"])):
+        verify = subprocess.run([RERUN, "rrd", "verify", rrd], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert verify.returncode == 0, verify.stdout + verify.stderr
+        printed = subprocess.run([RERUN, "rrd", "print", rrd], cwd=tmp_path, capture_output=True, text=True, timeout=300).stdout
+        if runs is None:
+            assert "/eval/return" in printed and "/train/episode_return" in printed
+        for r in runs or []:
+            assert f"runs/{r}/eval/return" in printed, printed[:2000]

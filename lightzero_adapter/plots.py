@@ -332,8 +332,10 @@ def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
         if v.n > 1:
             lo, hi = bootstrap_band(v.returns, rng)
             ax.fill_between(v.steps, lo, hi, color=line.get_color(), alpha=0.2)
-    for v in extra_runs(spec, root):
+    extras = extra_runs(spec, root)
+    for v in extras:
         line, = ax.plot(v.steps, v.mean(), linestyle="-.", label=f"{v.label} ({v.n} seeds)")
+        colors[f"extra:{v.label}"] = line.get_color()
         if v.n > 1:
             lo, hi = bootstrap_band(v.returns, rng)
             ax.fill_between(v.steps, lo, hi, color=line.get_color(), alpha=0.15)
@@ -360,13 +362,16 @@ def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
         ax.text(0.5, 0.5, "no runs yet", transform=ax.transAxes, ha="center", va="center", color="grey")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="best")
-    iqm = iqm_with_ci({v.name: v.final() for v in spec.variants})
-    names = [v.name for v in spec.variants if v.name in iqm]
+    # Ours, then the other harnesses' runs (their final IQM over their own seeds and steps).
+    panel = {v.name: v for v in spec.variants} | {f"extra:{v.label}": v for v in extras}
+    iqm = iqm_with_ci({k: v.final() for k, v in panel.items()})
+    names = [k for k in panel if k in iqm]
     for i, n in enumerate(names):
         m, lo, hi = iqm[n]
         bx.barh(i, hi - lo, left=lo, height=0.5, color=colors[n], alpha=0.5)
         bx.plot([m], [i], "k|", markersize=14)
-    bx.set_yticks(range(len(names)), [next(v.label for v in spec.variants if v.name == n) for n in names], fontsize=7)
+    bx.set_yticks(range(len(names)), [panel[n].label for n in names], fontsize=7)
+    bx.set_ylim(-0.75, max(len(names), 2) - 0.25)
     bx.set_xlabel(f"final return: IQM, 95% CI\n(mean of last {FINAL_EVALS} evals a seed)", fontsize=8)
     bx.grid(alpha=0.3, axis="x")
     fig.tight_layout()

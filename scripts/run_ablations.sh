@@ -97,7 +97,7 @@ if [ "$mode" = quick ] && [ ${#only[@]} -eq 0 ] && [ "$dry" = 0 ]; then
     done
   done
   echo "==> random baseline: $(wc -l <"$list") of $(( ${#tasks[@]} * 3 )) runs to do"
-  xargs -P "$jobs" -L 1 sh -c \
+  xargs -r -P "$jobs" -L 1 sh -c \
     'told train --algo random --env "$0" --seed "$1" --steps 2000 --eval-every 1000 --eval-episodes 10 --out "$2" --quiet' \
     <"$list" || failed=1
   python scripts/summarize_baseline.py results/quick/random >results/quick/baseline.md

@@ -13,6 +13,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -21,7 +22,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["EVAL_COLUMNS", "RunFolder", "read_eval_csv", "jsonable", "add_run_options", "run_command"]
+__all__ = ["EVAL_COLUMNS", "RunFolder", "read_eval_csv", "jsonable", "add_run_options", "run_command", "drop_checkpoints"]
 
 EVAL_COLUMNS = ("step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s")
 
@@ -34,7 +35,12 @@ def _git_revision() -> str | None:
     try:
         root = Path(__file__).resolve().parent.parent
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or None
+        rev = out.stdout.strip()
+        if not rev:
+            return None
+        # "-dirty" when tracked files differ from HEAD, as told train marks it
+        diff = subprocess.run(["git", "-C", str(root), "diff", "--quiet", "HEAD", "--"], capture_output=True, timeout=10)
+        return rev + ("-dirty" if diff.returncode == 1 else "")
     except (OSError, subprocess.SubprocessError):
         return None
 
@@ -156,3 +162,9 @@ def run_command(prog: str, out: str, run: Callable[[], list[dict[str, float]]]) 
         return 2
     print(f"{out}: {len(rows)} evaluations, last eval return {rows[-1]['reward']:.2f}")
     return 0
+
+
+def drop_checkpoints(exp_dir: str | os.PathLike[str]) -> None:
+    """Removes ``exp_dir/ckpt``: the checkpoints DI-engine's learner writes at its start and end
+    (the whole policy; for told's, its replay buffer too), which a result folder does not keep."""
+    shutil.rmtree(Path(exp_dir) / "ckpt", ignore_errors=True)

@@ -39,7 +39,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from .results import add_run_options, run_command
+from .results import add_run_options, drop_checkpoints, run_command
 
 __all__ = ["ZOO_CONFIGS", "EPISODE_LENGTH", "zoo_config", "run", "main"]
 
@@ -81,8 +81,14 @@ def zoo_config(env: str, algo: str) -> tuple[Any, Any, str]:
 
 def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], algo: str = "sampled_efficientzero",
         eval_every: int = 1000, eval_episodes: int = 10, overwrite: bool = False,
-        quiet: bool = False) -> list[dict[str, float]]:
-    """One LightZero run on told's protocol (see the module docs); returns the eval rows written."""
+        quiet: bool = False, changes: dict[str, Any] | None = None) -> list[dict[str, float]]:
+    """One LightZero run on told's protocol (see the module docs); returns the eval rows written.
+
+    ``changes``: further changes to the zoo config, ``{"policy.num_simulations": 8, ...}``
+    (``create.``-prefixed paths change ``create_config``), applied after the protocol's and
+    listed with them in ``run.json``.
+    """
+    extra_changes = dict(changes or {})
     import torch
     from ding.config import compile_config
     from ding.envs import create_env_manager, get_vec_env_setting
@@ -126,7 +132,11 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
         change("env.collector_env_num", k)
         change("policy.collector_env_num", k)
         change("policy.n_episode", k)
-    main_cfg.exp_name = str(out / "lightzero")
+    for path, value in extra_changes.items():
+        change(path, value)
+    # DI-engine writes its logs and checkpoints under "./" + exp_name: relative to the working
+    # directory, so that they land in the run folder wherever it is
+    main_cfg.exp_name = os.path.relpath(out / "lightzero")
 
     if quiet:
         logging.getLogger().setLevel(logging.WARNING)
@@ -206,6 +216,7 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
         learner.call_hook("after_run")
         collector_env.close()
         evaluator_env.close()
+        drop_checkpoints(cfg.exp_name)
     steps = collector.envstep
     rundir.set("updates", learner.train_iter)
     rundir.set("env_steps", steps)

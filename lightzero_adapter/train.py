@@ -1,7 +1,11 @@
 """Train a told agent with DI-engine's collector and evaluator: ``python -m lightzero_adapter.train``.
 
-    python -m lightzero_adapter.train --config benchmarks/lightzero/pendulum_tdmpc2_config.py --seed 0 \\
-        [--max-env-step 10000] [--out DIR] [--overwrite]
+    python -m lightzero_adapter.train --config benchmarks/lightzero/pendulum_tdmpc2_no_mppi_config.py --seed 0 \\
+        [--max-env-step 10000] [--eval-every 1000] [--eval-episodes 10] [--set KEY=VALUE ...] \\
+        [--out DIR] [--overwrite]
+
+``--max-env-step``, ``--eval-every`` and ``--eval-episodes`` override ``main_config.told``;
+``--set`` adds agent config overrides (as ``told train --set``) after ``policy.overrides``.
 
 The config file is LightZero-style: a Python file defining ``main_config`` and
 ``create_config`` (EasyDicts or dicts), with ``create_config.policy.type = 'told'`` and an env
@@ -35,7 +39,7 @@ from typing import Any
 
 from easydict import EasyDict
 
-from .results import add_run_options, run_command
+from .results import add_run_options, drop_checkpoints, run_command
 
 __all__ = ["load_config", "train", "main"]
 
@@ -109,7 +113,9 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
     create.setdefault("env_manager", EasyDict(type="base"))
     create.setdefault("collector", EasyDict(type="sample"))
     out = Path(out)
-    main.exp_name = str(out / "ding")
+    # DI-engine writes its logs and checkpoints under "./" + exp_name: relative to the working
+    # directory, so that they land in the run folder wherever it is
+    main.exp_name = os.path.relpath(out / "ding")
     main.policy.seed = int(seed)
     main.env.collector_env_num = 1  # told's order of work: one env, one step per collect
     main.env.evaluator_env_num = proto["eval_episodes"]
@@ -169,11 +175,24 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
         learner.call_hook("after_run")
         collector_env.close()
         evaluator_env.close()
+        drop_checkpoints(cfg.exp_name)
     run.set("train_wall_s", round(t_train, 3))
     run.set("env_steps_per_s_train", round(step / t_train, 2) if t_train > 0 else None)
     run.set("updates", agent.updates)
     run.finish("complete")
     return run.rows
+
+
+def _apply_cli(main_cfg: EasyDict, a: argparse.Namespace) -> EasyDict:
+    """``main_cfg`` with the command line's protocol and agent overrides applied."""
+    told = EasyDict(main_cfg.get("told", {}) or {})
+    for key in ("max_env_step", "eval_every", "eval_episodes"):
+        if getattr(a, key) is not None:
+            told[key] = getattr(a, key)
+    main_cfg.told = told
+    if a.set:
+        main_cfg.policy.overrides = [str(o) for o in main_cfg.policy.get("overrides", [])] + list(a.set)
+    return main_cfg
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -182,11 +201,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", required=True, help="a LightZero-style config file (main_config + create_config)")
     ap.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     ap.add_argument("--max-env-step", type=int, default=None, help="env steps to train (default: main_config.told.max_env_step)")
+    ap.add_argument("--eval-every", type=int, default=None, help="evaluate every this many env steps (default: main_config.told)")
+    ap.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default: main_config.told)")
+    ap.add_argument("--set", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                    help="agent config overrides, as told train --set (after policy.overrides)")
     add_run_options(ap, "results/tmp/lightzero/<config>/seed_<S>")
     a = ap.parse_args(argv)
     out = a.out or os.path.join("results", "tmp", "lightzero", Path(a.config).stem, f"seed_{a.seed}")
-    return run_command("lightzero_adapter.train", out,
-                       lambda: train(*load_config(a.config), a.seed, out, a.max_env_step, a.overwrite, a.quiet))
+    return run_command("lightzero_adapter.train", out, lambda: _run_cli(a, out))
+
+
+def _run_cli(a: argparse.Namespace, out: str) -> list[dict[str, float]]:
+    main_cfg, create_cfg = load_config(a.config)
+    return train(_apply_cli(main_cfg, a), create_cfg, a.seed, out, overwrite=a.overwrite, quiet=a.quiet)
 
 
 if __name__ == "__main__":

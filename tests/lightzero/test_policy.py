@@ -50,6 +50,7 @@ def test_a_short_collect_evaluate_learn_cycle_on_lightzeros_env(tmp_path: Path, 
     assert head["seed_steps"] == 20 and head["utd"] == 1.0
     assert head["updates"] == 20 + 20
     assert head["env_type"] == create.env.type
+    assert (tmp_path / "run" / "ding" / "log").is_dir() and not (tmp_path / "run" / "ding" / "ckpt").exists()
     assert [r["step"] for r in _rows(tmp_path / "run")] == ["0", "20", "40"]
     assert list(_rows(tmp_path / "run")[0]) == [
         "step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s",
@@ -155,3 +156,20 @@ def test_train_entry_point_errors(tmp_path: Path, capsys: pytest.CaptureFixture[
     bad.write_text("main_config = {}\n")
     assert main(["--config", str(bad)]) == 2
     assert "defines no create_config" in capsys.readouterr().err
+    cfg = str(ROOT / "benchmarks" / "lightzero" / "pendulum_tdmpc2_no_mppi_config.py")
+    # --set reaches the agent (its config check names the bad key); nothing is written
+    assert main(["--config", cfg, "--out", str(tmp_path / "r"), "--set", "horizn=5"]) == 2
+    assert "horizn" in capsys.readouterr().err
+    assert not (tmp_path / "r" / "run.json").exists()
+
+
+def test_the_command_line_overrides_the_protocol_and_adds_agent_overrides() -> None:
+    import argparse
+
+    from lightzero_adapter.train import _apply_cli
+
+    main, _ = load_config(ROOT / "benchmarks" / "lightzero" / "pendulum_tdmpc2_no_mppi_config.py")
+    a = argparse.Namespace(max_env_step=700, eval_every=None, eval_episodes=1, set=["seed_steps=200"])
+    out = _apply_cli(main, a)
+    assert dict(out.told) == {"max_env_step": 700, "eval_every": 1000, "eval_episodes": 1}
+    assert list(out.policy.overrides) == ["mpc=false", "seed_steps=200"]

@@ -15,17 +15,24 @@ from lightzero_adapter.results import read_eval_csv
 
 
 def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path: Path) -> None:
-    rows = sez.run("pendulum", seed=1, max_env_step=400, out=tmp_path / "run", eval_every=200, eval_episodes=2, quiet=True)
+    # a smaller search and batch than the zoo's, so that the test takes a minute, not four
+    small = {"policy.num_simulations": 8, "policy.batch_size": 64}
+    rows = sez.run("pendulum", seed=1, max_env_step=400, out=tmp_path / "run", eval_every=200, eval_episodes=1,
+                   quiet=True, changes=small)
     assert [r["step"] for r in rows] == [0, 200, 400]
-    assert all(r["episodes"] == 2 and -16.28 * 200 <= r["reward_min"] <= r["reward_max"] <= 0 for r in rows)
+    assert all(r["episodes"] == 1 and -16.28 * 200 <= r["reward_min"] <= r["reward_max"] <= 0 for r in rows)
     assert [r["step"] for r in read_eval_csv(tmp_path / "run" / "eval.csv")] == [0, 200, 400]
     head = json.loads((tmp_path / "run" / "run.json").read_text())
     assert head["zoo_config"].endswith("pendulum_cont_sampled_efficientzero_config")
     assert head["replay_ratio"] == 0.25 and head["env_steps"] == 400
-    # one 200-step episode per collect; with <= batch_size (256) transitions LightZero makes no update
+    # one 200-step episode per collect (eval_every / 200 collector envs)
     assert head["changes"]["policy.n_episode"] == {"zoo": 8, "here": 1}
-    assert head["updates"] == 50 and head["update_to_data"] == 0.125
+    assert head["changes"]["policy.num_simulations"] == {"zoo": 50, "here": 8}
+    assert head["num_simulations"] == 8 and head["batch_size"] == 64
+    # replay_ratio updates per collected transition once the buffer holds more than a batch
+    assert head["updates"] == 0.25 * 400 and head["update_to_data"] == 0.25
     assert head["status"] == "complete"
+    assert (tmp_path / "run" / "lightzero" / "log").is_dir() and not (tmp_path / "run" / "lightzero" / "ckpt").exists()
 
 
 def test_an_unknown_pair_names_the_valid_ones() -> None:

@@ -38,3 +38,15 @@ def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path
 def test_an_unknown_pair_names_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="--env pendulum --algo sampled_efficientzero"):
         sez.zoo_config("pendulum", "alphazero")
+
+
+@pytest.mark.parametrize(("env", "algo"), sorted(sez.ZOO_CONFIGS))
+def test_every_zoo_config_is_lightzeros_for_its_task_and_algorithm(env: str, algo: str) -> None:
+    main, create, module = sez.zoo_config(env, algo)
+    assert module == sez.ZOO_CONFIGS[(env, algo)]
+    assert create["policy"]["type"] == algo
+    # the task's LightZero env (Pendulum's, CartPole's, BipedalWalker's own classes)
+    assert create["env"]["type"].startswith({"pendulum": "pendulum", "cartpole": "cartpole", "bipedalwalker": "bipedalwalker"}[env])
+    # deep copies: changing one leaves the module's config as it was
+    main["policy"]["num_simulations"] = -1
+    assert sez.zoo_config(env, algo)[0]["policy"]["num_simulations"] != -1

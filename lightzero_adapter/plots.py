@@ -23,6 +23,7 @@ import re
 import shutil
 import subprocess
 import sys
+import textwrap
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -356,7 +357,8 @@ def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
     ax.set_xlabel(spec.plot.get("xlabel", "environment steps"))
     ax.set_ylabel(spec.plot.get("ylabel", "eval return"))
     note = spec.params.get("note", "")
-    ax.set_title(f"{spec.title}\n{spec.profile}: {note}" if note else spec.title, fontsize=9)
+    sub = "\n".join(textwrap.wrap(f"{spec.profile}: {note}", 110)) if note else ""
+    ax.set_title(f"{spec.title}\n{sub}" if sub else spec.title, fontsize=9)
     ax.grid(alpha=0.3)
     if not spec.variants:
         ax.text(0.5, 0.5, "no runs yet", transform=ax.transAxes, ha="center", va="center", color="grey")

@@ -125,7 +125,9 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
     if checks.is_empty() {
         bail!("no check of {} matches {only:?}", spec.display());
     }
-    // A fresh folder unless one is given (then complete runs are reused, as in a sweep).
+    // A fresh folder unless one is given (then complete runs are reused, as in a sweep); a
+    // fresh one is removed when every check passes, and kept to look into when one fails.
+    let temporary = out.is_none();
     let out = match out {
         Some(o) => o,
         None => {
@@ -161,6 +163,9 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
         bail!("{} of {} regression checks missed their threshold: {}", failed.len(), verdicts.len(), failed.join(", "));
     }
     println!("\nall {} regression checks passed", verdicts.len());
+    if temporary {
+        let _ = std::fs::remove_dir_all(&out);
+    }
     Ok(())
 }
 

@@ -18,8 +18,8 @@
 # Runs already complete are REUSED, never rerun: a run folder whose run.json is complete and
 # matches the spec (algorithm, task, seed, steps, every config key) is skipped, and an interrupted
 # one resumes from its checkpoint. --quick therefore reuses the runs committed under results/
-# that the [quick] profiles point at (fig4a and fig5: results/tdmpc2_pendulum; fig7:
-# results/told_zero_cartpole_v0; figB: results/told_zero_cartpole_v1) and runs the rest into
+# that the [quick] profiles point at (fig4a and fig5: results/tdmpc2_pendulum; fig6:
+# results/told_cartpole_v0; fig7: results/told_zero_cartpole_v0; figB: results/told_zero_cartpole_v1) and runs the rest into
 # results/quick/<spec>/. To rerun a run, delete its folder; a folder holding a different run
 # stops the sweep with its name and the difference.
 #

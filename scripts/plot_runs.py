@@ -42,10 +42,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--ref", action="append", default=[], help="LABEL=PATH of a reference CSV (repeatable)")
     ap.add_argument("--title", default="")
+    ap.add_argument("--variants", default=None, help="comma-separated variant folders to plot (default: all)")
     args = ap.parse_args()
+    keep = set(args.variants.split(",")) if args.variants else None
     rng = np.random.default_rng(0)
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for variant in sorted(p for p in args.root.iterdir() if p.is_dir()):
+    for variant in sorted(p for p in args.root.iterdir() if p.is_dir() and (keep is None or p.name in keep)):
         curves = [read_curve(run / "eval.csv") for run in sorted(variant.glob("seed_*")) if (run / "eval.csv").exists()]
         if not curves:
             continue

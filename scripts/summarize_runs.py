@@ -1,9 +1,10 @@
 """Summarises run folders <root>/<variant>/seed_<N>/eval.csv as a Markdown report.
 
-For each variant and seed: the first env step whose eval return reaches --threshold, the
-first step from which the return is "held" (at least --hold of the later evaluations stay at
-or above the threshold), the final and best eval returns, and wall time; then the mean curve
-over seeds. Reads only the result files (run.json, eval.csv).
+For each variant and seed: the first env step whose eval return reaches --threshold, the share
+of the evaluations from that one on that are at or above it, the first step from which the
+return is "held" (at least --hold of the later evaluations stay at or above the threshold) and
+the wall time then, the final and best eval returns, and wall time; then the mean curve over
+seeds. Reads only the result files (run.json, eval.csv).
 
     python scripts/summarize_runs.py results/tdmpc2_pendulum --threshold -200 --title "..."
 """
@@ -36,6 +37,16 @@ def first_held(rows: list[dict[str, float]], threshold: float, hold: float) -> f
     return None
 
 
+def share_after_first(rows: list[dict[str, float]], threshold: float) -> float | None:
+    """The fraction of the evaluations from the first one at or above the threshold on (that
+    one included) that are at or above it: the project's hold criterion asks for >= 0.9."""
+    i = next((i for i, r in enumerate(rows) if r["reward"] >= threshold), None)
+    if i is None:
+        return None
+    later = rows[i:]
+    return sum(r["reward"] >= threshold for r in later) / len(later)
+
+
 def fmt(x: float | None) -> str:
     return "never" if x is None else f"{x:,.0f}"
 
@@ -46,15 +57,17 @@ def main() -> None:
     ap.add_argument("--threshold", type=float, required=True)
     ap.add_argument("--hold", type=float, default=0.9, help="fraction of later evaluations at or above the threshold")
     ap.add_argument("--title", default=None)
+    ap.add_argument("--variants", default=None, help="comma-separated variant folders to report (default: all)")
     args = ap.parse_args()
+    keep = set(args.variants.split(",")) if args.variants else None
 
     print(f"# {args.title or args.root.name}\n")
     print(f"Threshold {args.threshold:g}; 'held' = the first evaluation at or above it after which "
           f"at least {args.hold:.0%} of the evaluations stay at or above it.\n")
-    print("| variant | seed | status | first >= threshold | held from | final | best | wall s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| variant | seed | status | first >= threshold | share >= threshold from the first on | held from | wall s when held | final | best | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     curves: dict[str, dict[float, list[float]]] = {}
-    for variant in sorted(p for p in args.root.iterdir() if p.is_dir()):
+    for variant in sorted(p for p in args.root.iterdir() if p.is_dir() and (keep is None or p.name in keep)):
         for run in sorted(variant.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
             if not (run / "eval.csv").exists():
                 continue
@@ -63,8 +76,11 @@ def main() -> None:
             if not rows:
                 continue
             status = head.get("status", "?")
+            held = first_held(rows, args.threshold, args.hold)
+            held_wall = next((f"{r['wall_s']:.0f}" for r in rows if r["step"] == held), "")
+            share = share_after_first(rows, args.threshold)
             print(f"| {variant.name} | {head.get('seed')} | {status} | {fmt(first_reach(rows, args.threshold))} | "
-                  f"{fmt(first_held(rows, args.threshold, args.hold))} | {rows[-1]['reward']:.1f} | "
+                  f"{'' if share is None else f'{share:.0%}'} | {fmt(held)} | {held_wall} | {rows[-1]['reward']:.1f} | "
                   f"{max(r['reward'] for r in rows):.1f} | {rows[-1]['wall_s']:.0f} |")
             for r in rows:
                 curves.setdefault(variant.name, {}).setdefault(r["step"], []).append(r["reward"])

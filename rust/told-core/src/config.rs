@@ -78,7 +78,9 @@ pub struct Config {
     pub buffer_size: u64,
     /// Random-action steps before learning; null derives max(1000, 5 T).
     pub seed_steps: Option<u64>,
-    /// Updates per environment step after the seed phase (update-to-data ratio).
+    /// Updates per environment step after the seed phase (update-to-data ratio). The `zero`
+    /// preset does 0.25 updates of batch 256: on CartPole-v0 (5 seeds) it learned as 1 update
+    /// of 64 and as 0.5 of 256 did, with shallower dips, at about 0.7x the wall time of 0.5.
     pub utd: f64,
     /// Steps n of the TD target: the discounted sum of n real rewards, then gamma^n times the
     /// target value at the n-th next observation (fewer steps at an episode's end; none past a
@@ -137,7 +139,10 @@ pub struct Config {
     pub dirichlet_alpha: f64,
     /// Weight of the Dirichlet noise in the root prior while collecting (0: none).
     pub dirichlet_fraction: f64,
-    /// Visit-count temperature at the start of training (acting samples a ∝ N^(1/T)).
+    /// Visit-count temperature at the start of training (acting samples a ∝ N^(1/T)). The
+    /// `zero` preset holds it at 0.25 (LightZero's fixed value): on CartPole-v0 (5 seeds, 2,000
+    /// env steps, batch 256) the last evaluations were 200/200/200/102/200 with 0.25 against
+    /// 182/200/200/134/193 annealed from 1.
     pub visit_temperature_start: f64,
     /// Visit-count temperature at the end of training (linear in env steps in between).
     pub visit_temperature_end: f64,
@@ -232,7 +237,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
     ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
-    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1, 5-step TD targets"),
+    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1, 5-step TD targets, batch 256 at 0.25 updates per env step, visit temperature 0.25 throughout"),
 ];
 
 impl Config {
@@ -264,6 +269,9 @@ impl Config {
                 c.seed_steps = Some(250);
                 c.tau = 0.1;
                 c.td_steps = 5;
+                c.batch_size = 256;
+                c.utd = 0.25;
+                c.visit_temperature_start = 0.25;
             }
             _ => {
                 let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
@@ -298,6 +306,13 @@ impl Config {
             Ok(Value::Object(m)) => m.keys().cloned().collect(),
             _ => unreachable!("Config serialises to an object"),
         }
+    }
+
+    /// A preset with `key=value` overrides applied on top (see [`Config::apply`]).
+    pub fn from_preset<S: AsRef<str>>(name: &str, overrides: &[S]) -> crate::Result<Self> {
+        let mut c = Config::preset(name)?;
+        c.apply(overrides)?;
+        Ok(c)
     }
 
     /// Applies one `key=value` override and validates. Setting `model_size` sets its dimensions too.

@@ -160,6 +160,12 @@ impl WorldModel {
         }
     }
 
+    /// Discrete policies: pi(.|z) alone, `[..., A]` (what the search and the TD target need,
+    /// without the draw, argmax and entropy of [`WorldModel::pi`]).
+    pub fn pi_probs(&self, z: &Tensor) -> Tensor {
+        self.pi.forward(z, false).softmax(-1, Kind::Float)
+    }
+
     /// All Q heads as logits: `[num_q, ..., num_bins]`. `train` enables the Q nets' dropout.
     pub fn q_all(&self, z: &Tensor, a: &Tensor, params: QParams, train: bool) -> Tensor {
         let za = Tensor::cat(&[z, a], -1);
@@ -173,13 +179,18 @@ impl WorldModel {
     /// Two randomly chosen Q heads, decoded and combined: `[..., 1]`. Only the two chosen
     /// members run (their weights are gathered from the stacked ensemble first).
     pub fn q(&self, z: &Tensor, a: &Tensor, reduce: QReduce, params: QParams, train: bool) -> Tensor {
-        let idx = Tensor::randperm(self.num_q, (Kind::Int64, z.device())).narrow(0, 0, 2);
         let source: Vec<Tensor> = match params {
             QParams::Online => self.qs.params().iter().map(Tensor::shallow_clone).collect(),
             QParams::Detached => detached(self.qs.params()),
             QParams::Target => self.q_target.iter().map(Tensor::shallow_clone).collect(),
         };
-        let two: Vec<Tensor> = source.iter().map(|p| p.index_select(0, &idx)).collect();
+        // With two heads both are chosen, and min and mean do not depend on their order.
+        let two: Vec<Tensor> = if self.num_q == 2 {
+            source
+        } else {
+            let idx = Tensor::randperm(self.num_q, (Kind::Int64, z.device())).narrow(0, 0, 2);
+            source.iter().map(|p| p.index_select(0, &idx)).collect()
+        };
         let za = Tensor::cat(&[z, a], -1);
         let logits = self.qs.forward_with(&two, &za, train && params != QParams::Target);
         let two = math::two_hot_inv(&logits, &self.bins);

@@ -115,8 +115,7 @@ impl NativeAgent {
                 "{algo}: obs_dim, n_actions and episode_length must be positive (got {obs_dim}, {n_actions}, {episode_length})"
             )));
         }
-        let mut cfg = Config::preset(preset).map_err(to_py)?;
-        cfg.apply(&overrides).map_err(to_py)?;
+        let cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
         let device = told_core::device(device).map_err(to_py)?;
         let agent = if kind == AgentKind::Tdmpc2 {
             TdMpc2::new(cfg, obs_dim, n_actions, episode_length, seed, device)
@@ -251,7 +250,6 @@ pub fn config_keys() -> Vec<String> {
 #[pyfunction]
 #[pyo3(signature = (preset="cpu", overrides=Vec::new()))]
 pub fn preset_config(preset: &str, overrides: Vec<String>) -> PyResult<String> {
-    let mut cfg = Config::preset(preset).map_err(to_py)?;
-    cfg.apply(&overrides).map_err(to_py)?;
+    let cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
     serde_json::to_string(&cfg).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }

@@ -187,7 +187,7 @@ impl TdMpc2 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (h, b) = (self.cfg.horizon, self.cfg.batch_size);
         let gamma = self.derived.discount;
-        let nstep = (self.cfg.td_steps > 1).then(|| NStep { steps: self.cfg.td_steps as usize, discount: gamma });
+        let nstep = (self.cfg.td_steps > 1).then_some(NStep { steps: self.cfg.td_steps as usize, discount: gamma });
         let mut batch = Batch::default();
         self.buffer.sample_nstep_into(b as usize, h as usize, nstep, &mut rng, &mut batch)?;
         let dev = self.device;
@@ -263,33 +263,47 @@ impl TdMpc2 {
         // Policy update on detached latents, Q from the detached ensemble.
         let m = &self.model;
         let zs = zs.detach();
-        // Continuous: Q of a sampled action, entropy scaled by A (TD-MPC2). Discrete: the
-        // exact expectation sum_a pi(a|z) Q(z, a) and the discrete entropy (SPEC §3).
-        let (q, entropy, entropy_scale) = if m.discrete {
-            let (v, h) = super::told::policy_terms(m, &zs);
-            (v, h, 1.0)
-        } else {
-            let pi = m.pi(&zs);
-            (m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true), pi.entropy, self.action_dim as f64)
-        };
-        let q0 = q.get(0).detach().flatten(0, -1);
-        let pct = q0.quantile(&Tensor::from_slice(&[0.05f32, 0.95]).to_device(dev), 0, false, "linear");
-        let spread = (pct.double_value(&[1]) - pct.double_value(&[0])).max(1.0);
-        let pi_q_mean = q0.mean(Kind::Float).double_value(&[]);
-        self.scale += self.cfg.tau * (spread - self.scale);
+        let teacher_mode = if self.kind == AgentKind::ToldZero { self.cfg.search_teacher.as_str() } else { "none" };
         let rho_pi = Tensor::from_slice(&rho).to_kind(Kind::Float).to_device(dev);
-        let objective = &entropy * (self.cfg.entropy_coef * entropy_scale) + q / self.scale;
-        let td_mpc2_loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_pi).mean(Kind::Float);
+        // The TD-MPC2 objective. When the search teacher replaces it, it is computed only on
+        // the updates that are logged (for pi_q_mean and the entropy), and the scale is not
+        // updated (nothing uses it then).
+        let logged = (self.updates + 1).is_multiple_of(self.cfg.log_every);
+        let td_mpc2 = (teacher_mode != "replace" || logged).then(|| {
+            // Continuous: Q of a sampled action, entropy scaled by A (TD-MPC2). Discrete: the
+            // exact expectation sum_a pi(a|z) Q(z, a) and the discrete entropy (SPEC §3).
+            let (q, entropy, entropy_scale) = if m.discrete {
+                let (v, h) = super::told::policy_terms(m, &zs);
+                (v, h, 1.0)
+            } else {
+                let pi = m.pi(&zs);
+                (m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true), pi.entropy, self.action_dim as f64)
+            };
+            let q0 = q.get(0).detach().flatten(0, -1);
+            let pi_q_mean = q0.mean(Kind::Float).double_value(&[]);
+            if teacher_mode != "replace" {
+                let pct = q0.quantile(&Tensor::from_slice(&[0.05f32, 0.95]).to_device(dev), 0, false, "linear");
+                let spread = (pct.double_value(&[1]) - pct.double_value(&[0])).max(1.0);
+                self.scale += self.cfg.tau * (spread - self.scale);
+            }
+            let objective = &entropy * (self.cfg.entropy_coef * entropy_scale) + q / self.scale;
+            let loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_pi).mean(Kind::Float);
+            (loss, entropy.mean(Kind::Float).double_value(&[]), pi_q_mean)
+        });
+        let (pi_entropy, pi_q_mean) = td_mpc2.as_ref().map_or((f64::NAN, f64::NAN), |t| (t.1, t.2));
         // Search as a teacher (TOLD-ZERO): cross-entropy of pi(.|z_t) to the stored search
         // policy at the slice's first H steps, rho-weighted; alone or added.
-        let pi_loss = if self.kind == AgentKind::ToldZero && self.cfg.search_teacher != "none" {
+        let pi_loss = if teacher_mode != "none" {
             let target = t(&batch.aux, &[h, b, self.action_dim]);
             let log_pi = m.pi(&zs.narrow(0, 0, h)).log_pi;
             let ce = -(target * log_pi).sum_dim_intlist(-1, false, Kind::Float).mean_dim(1, false, Kind::Float);
             let teacher = (ce * rho_pi.narrow(0, 0, h)).mean(Kind::Float) * self.cfg.teacher_coef;
-            if self.cfg.search_teacher == "replace" { teacher } else { td_mpc2_loss + teacher }
+            match td_mpc2 {
+                Some((loss, ..)) if teacher_mode == "add" => loss + teacher,
+                _ => teacher,
+            }
         } else {
-            td_mpc2_loss
+            td_mpc2.expect("computed unless the teacher replaces it").0
         };
         let pi_loss_v = pi_loss.double_value(&[]);
         if !pi_loss_v.is_finite() {
@@ -310,7 +324,7 @@ impl TdMpc2 {
             grad_norm,
             pi_loss: pi_loss_v,
             pi_grad_norm,
-            pi_entropy: entropy.mean(Kind::Float).double_value(&[]),
+            pi_entropy,
             pi_scale: self.scale,
             pi_q_mean,
         })

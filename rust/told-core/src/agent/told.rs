@@ -29,8 +29,7 @@ pub fn next_value(m: &WorldModel, next_z: &Tensor, use_max: bool) -> Tensor {
     if use_max {
         q.amax(-1, true)
     } else {
-        let probs = m.pi(next_z).probs.expect("a discrete model");
-        (probs * q).sum_dim_intlist(-1, true, Kind::Float)
+        (m.pi_probs(next_z) * q).sum_dim_intlist(-1, true, Kind::Float)
     }
 }
 
@@ -58,7 +57,7 @@ impl DiscreteLatentModel for WorldModel {
     }
 
     fn prior_and_value(&self, z: &Tensor) -> (Tensor, Tensor) {
-        let probs = self.pi(z).probs.expect("a discrete model");
+        let probs = self.pi_probs(z);
         let q = q_every_action(self, z, QReduce::Avg, QParams::Online, false);
         let v = (&probs * q).sum_dim_intlist(-1, false, Kind::Float);
         (probs, v)

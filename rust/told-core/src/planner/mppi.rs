@@ -219,7 +219,7 @@ impl Mppi {
         if self.cfg.terminal_q {
             let mut q = model.q_avg(&z, &model.pi_sample(&z));
             if let Some(w) = &alive {
-                q = q * w;
+                q *= w;
             }
             g + q.view([-1]) * disc_h
         } else {

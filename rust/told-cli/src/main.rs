@@ -168,6 +168,11 @@ enum Command {
         /// libtorch device: cpu, cuda or cuda:N.
         #[arg(long, default_value = "cpu")]
         device: String,
+        /// Config overrides on top of the run's own, for how it acts (e.g. `simulations=100`,
+        /// `c1=2`, `search=gumbel`, `mppi_eval_mean=true`); keys that change the model's
+        /// shapes fail when the checkpoint is loaded.
+        #[arg(long = "set", value_name = "KEY=VALUE", num_args = 1..)]
+        set: Vec<String>,
     },
     /// List the config presets, or print a preset's resolved config.
     Presets {
@@ -336,7 +341,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             sweep::sweep_cmd(&specs, profile, &opts)
         }
         Command::Regress { spec, out, jobs, only } => regress::regress_cmd(&spec, out, jobs.unwrap_or_else(cores), &only),
-        Command::Eval { checkpoint, episodes, seed, device } => eval_cmd(&checkpoint, episodes, seed, &device),
+        Command::Eval { checkpoint, episodes, seed, device, set } => eval_cmd(&checkpoint, episodes, seed, &device, &set),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, out } } => bench::tdmpc2(&presets, updates, actions, threads, &out),
@@ -537,7 +542,7 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, re
     }
 }
 
-fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &str) -> anyhow::Result<()> {
+fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &str, set: &[String]) -> anyhow::Result<()> {
     let run_dir = if checkpoint.join("run.json").exists() { checkpoint.to_path_buf() } else { checkpoint.parent().map(PathBuf::from).unwrap_or_default() };
     let head: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(run_dir.join("run.json")).with_context(|| format!("{} is not a run folder or its checkpoint (no run.json)", checkpoint.display()))?,
@@ -550,7 +555,8 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
         Some("told-zero") => Algo::ToldZero,
         other => bail!("run.json names an unknown algo {other:?}"),
     };
-    let cfg: Config = serde_json::from_value(c["agent"].clone()).context("run.json's config.agent")?;
+    let mut cfg: Config = serde_json::from_value(c["agent"].clone()).context("run.json's config.agent")?;
+    cfg.apply(set).context("--set")?;
     let env_opts = EnvOptions {
         action_repeat: c["action_repeat"].as_u64().map(|n| n as usize),
         gym_kwargs: c["gym_kwargs"].as_object().cloned(),

@@ -116,6 +116,13 @@ fn tdmpc2_trains_checkpoints_and_evaluates() {
     assert!(e.status.success(), "{}", stderr(&e));
     let text = String::from_utf8_lossy(&e.stdout);
     assert!(text.contains("tdmpc2 on Pendulum-v1: mean") && text.contains("over 2 episodes"), "{text}");
+    // Acting overrides apply; a bad key is named; a key that changes the model's shapes fails at loading.
+    let e = told(&["eval", "--checkpoint", out, "--episodes", "2", "--set", "mppi_eval_mean=true", "iterations=2"]);
+    assert!(e.status.success(), "{}", stderr(&e));
+    let e = told(&["eval", "--checkpoint", out, "--episodes", "2", "--set", "iteratons=2"]);
+    assert!(!e.status.success() && stderr(&e).contains("unknown config key 'iteratons'"), "{}", stderr(&e));
+    let e = told(&["eval", "--checkpoint", out, "--episodes", "2", "--set", "mlp_dim=32"]);
+    assert!(!e.status.success() && stderr(&e).contains("another config?"), "{}", stderr(&e));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -7,8 +7,11 @@ use serde_json::{Map, Value};
 use crate::Error;
 
 /// Every hyperparameter. Defaults are TD-MPC2's (nicklashansen/tdmpc2 `config.yaml`, model size 5).
+///
+/// A run.json written before a key existed lacks it; reading it gives that key its default
+/// (the behaviour such runs had).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
     // ---- architecture ----
     /// The model-size preset the dimensions below came from (millions of parameters: 1, 5, 19, 48, 317);
@@ -131,6 +134,10 @@ pub struct Config {
     pub search: String,
     /// Simulations per search.
     pub simulations: i64,
+    /// How pUCT normalises Q values: "minmax" (MuZero: by the min and max seen in this
+    /// search's tree) or "parent_and_siblings" (mctx's default: by the node's value and its
+    /// visited children's Q, so that the children's Q spans [0, 1] at every node).
+    pub qnorm: String,
     /// pUCT's c1.
     pub c1: f64,
     /// pUCT's c2.
@@ -213,6 +220,7 @@ impl Default for Config {
             td_target: "expect".into(),
             search: "puct".into(),
             simulations: 25,
+            qnorm: "minmax".into(),
             c1: 1.25,
             c2: 19652.0,
             dirichlet_alpha: 0.3,
@@ -459,6 +467,7 @@ impl Config {
         for (k, v, allowed) in [
             ("td_target", &self.td_target, &["expect", "max"][..]),
             ("search", &self.search, &["puct", "gumbel"][..]),
+            ("qnorm", &self.qnorm, &["minmax", "parent_and_siblings"][..]),
             ("search_teacher", &self.search_teacher, &["none", "replace", "add"][..]),
         ] {
             if !allowed.contains(&v.as_str()) {
@@ -506,6 +515,7 @@ pub struct Derived {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     #[test]
     fn defaults_are_valid_and_every_preset_builds() {
@@ -517,6 +527,22 @@ mod tests {
         assert_eq!(Config::preset("paper").unwrap().discount, Some(0.99));
         let e = Config::preset("huge").unwrap_err().to_string();
         assert!(e.contains("tdmpc2") && e.contains("cpu"), "{e}");
+    }
+
+    #[test]
+    fn a_config_lacking_newer_keys_reads_with_their_defaults() {
+        let mut v = serde_json::to_value(Config::preset("zero").unwrap()).unwrap();
+        let m = v.as_object_mut().unwrap();
+        m.remove("qnorm");
+        m.remove("td_steps");
+        let c: Config = serde_json::from_value(v.clone()).unwrap();
+        assert_eq!((c.qnorm.as_str(), c.td_steps, c.batch_size), ("minmax", 1, 256));
+        v.as_object_mut().unwrap().insert("qnrom".into(), json!("minmax"));
+        assert!(serde_json::from_value::<Config>(v).is_err(), "unknown keys are still refused");
+        let mut c = Config::default();
+        let e = c.set("qnorm=siblings").unwrap_err().to_string();
+        assert!(e.contains("parent_and_siblings"), "{e}");
+        c.set("qnorm=parent_and_siblings").unwrap();
     }
 
     #[test]

@@ -361,7 +361,7 @@ impl TdMpc2 {
             discount: self.derived.discount,
             dirichlet_alpha: self.cfg.dirichlet_alpha,
             dirichlet_fraction: self.cfg.dirichlet_fraction,
-            qnorm: QNorm::MinMax,
+            qnorm: if self.cfg.qnorm == "parent_and_siblings" { QNorm::ParentAndSiblings } else { QNorm::MinMax },
             kind,
         }
     }

@@ -46,9 +46,11 @@ def test_a_short_collect_evaluate_learn_cycle_on_lightzeros_env(tmp_path: Path, 
     assert all(r["episodes"] == 2 and lo <= r["reward_min"] <= r["reward_max"] <= hi for r in rows)
     head = json.loads((tmp_path / "run" / "run.json").read_text())
     assert head["status"] == "complete" and head["seed"] == 3
-    # told train's schedule: 20 random steps, 20 updates at their end, then 1 per env step
-    assert head["seed_steps"] == 20 and head["utd"] == 1.0
-    assert head["updates"] == 20 + 20
+    # told train's schedule: 20 random steps, 20 updates at their end, then the preset's
+    # updates per env step (cpu: 1, zero: 0.25) over the 20 steps after them
+    utd = json.loads(_native.preset_config(main.policy.preset, list(main.policy.overrides)))["utd"]
+    assert head["seed_steps"] == 20 and head["utd"] == utd
+    assert head["updates"] == 20 + int(20 * utd)
     assert head["env_type"] == create.env.type
     assert (tmp_path / "run" / "ding" / "log").is_dir() and not (tmp_path / "run" / "ding" / "ckpt").exists()
     assert [r["step"] for r in _rows(tmp_path / "run")] == ["0", "20", "40"]
@@ -62,7 +64,9 @@ def test_told_zero_runs_through_the_same_pipeline(tmp_path: Path) -> None:
     main.policy.overrides = list(main.policy.overrides) + ["simulations=4"]
     rows = train(main, create, seed=0, out=tmp_path / "run", quiet=True)
     assert [r["step"] for r in rows] == [0, 25]
-    assert json.loads((tmp_path / "run" / "run.json").read_text())["updates"] == 20 + 5
+    # 20 updates at the end of the seed phase, then 0.25 per env step (the zero preset) over 5 steps
+    assert json.loads(_native.preset_config("zero", []))["utd"] == 0.25
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["updates"] == 20 + 1
 
 
 def _policy(**policy: Any) -> Any:

@@ -245,7 +245,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
     ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
-    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: 250 seed steps, tau 0.1, 5-step TD targets, batch 256 at 0.25 updates per env step, visit temperature 0.25 throughout"),
+    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: Gumbel search, discount 0.997, 250 seed steps, tau 0.1, 5-step TD targets, batch 256 at 0.25 updates per env step, visit temperature 0.25 throughout"),
 ];
 
 impl Config {
@@ -280,6 +280,13 @@ impl Config {
                 c.batch_size = 256;
                 c.utd = 0.25;
                 c.visit_temperature_start = 0.25;
+                // Gumbel MuZero's root search and LightZero's CartPole discount. With pUCT and the
+                // derived discount (0.99 on CartPole-v1) seed 3 never passed 152 in 15k steps (its
+                // prior collapsed onto one action) and seeds 3 and 4 with Gumbel kept dipping to
+                // 400-470 (episodes failing after 150-400 steps, which costs under 5% of the value
+                // at 0.99). With Gumbel at 0.997 both held 500 from 3,500 and 2,500 steps.
+                c.search = "gumbel".into();
+                c.discount = Some(0.997);
             }
             _ => {
                 let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
@@ -508,7 +515,8 @@ pub struct Derived {
     pub iterations: i64,
     /// The task's episode length T (its time limit).
     pub episode_length: usize,
-    /// The agent's action dimension.
+    /// The agent's action dimension (1 for a discrete action: one choice among n, which
+    /// never adds MPPI iterations).
     pub action_dim: usize,
 }
 

@@ -6,7 +6,12 @@ return is "held" (at least --hold of the later evaluations stay at or above the 
 the wall time then, the final and best eval returns, and wall time; then the mean curve over
 seeds. Reads only the result files (run.json, eval.csv).
 
+With --reach R (the task's maximum: 500 on CartPole-v1, 200 on v0), two more columns give the
+hold bar exactly as the project states it: the first evaluation at or above R, the share of the
+evaluations from that one on at or above --threshold, and whether that share is at least --hold.
+
     python scripts/summarize_runs.py results/tdmpc2_pendulum --threshold -200 --title "..."
+    python scripts/summarize_runs.py results/told_zero_cartpole_v1 --threshold 475 --reach 500
 """
 
 from __future__ import annotations
@@ -37,10 +42,12 @@ def first_held(rows: list[dict[str, float]], threshold: float, hold: float) -> f
     return None
 
 
-def share_after_first(rows: list[dict[str, float]], threshold: float) -> float | None:
-    """The fraction of the evaluations from the first one at or above the threshold on (that
-    one included) that are at or above it: the project's hold criterion asks for >= 0.9."""
-    i = next((i for i, r in enumerate(rows) if r["reward"] >= threshold), None)
+def share_after_first(rows: list[dict[str, float]], threshold: float, start: float | None = None) -> float | None:
+    """The fraction of the evaluations from the first one at or above `start` (default: the
+    threshold) on, that one included, that are at or above the threshold: the project's hold
+    bar asks for >= 0.9 from the first evaluation at the task's maximum."""
+    start = threshold if start is None else start
+    i = next((i for i, r in enumerate(rows) if r["reward"] >= start), None)
     if i is None:
         return None
     later = rows[i:]
@@ -58,14 +65,19 @@ def main() -> None:
     ap.add_argument("--hold", type=float, default=0.9, help="fraction of later evaluations at or above the threshold")
     ap.add_argument("--title", default=None)
     ap.add_argument("--variants", default=None, help="comma-separated variant folders to report (default: all)")
+    ap.add_argument("--reach", type=float, default=None,
+                    help="the return to reach first (the task's maximum); adds the hold bar's columns")
     args = ap.parse_args()
+    if args.reach is not None and args.reach < args.threshold:
+        ap.error(f"--reach ({args.reach:g}) must be at least --threshold ({args.threshold:g})")
     keep = set(args.variants.split(",")) if args.variants else None
 
     print(f"# {args.title or args.root.name}\n")
     print(f"Threshold {args.threshold:g}; 'held' = the first evaluation at or above it after which "
           f"at least {args.hold:.0%} of the evaluations stay at or above it.\n")
-    print("| variant | seed | status | first >= threshold | share >= threshold from the first on | held from | wall s when held | final | best | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    extra = "" if args.reach is None else f" first >= {args.reach:g} | share >= threshold from it on | bar met |"
+    print("| variant | seed | status | first >= threshold | share >= threshold from the first on | held from | wall s when held | final | best | wall s |" + extra)
+    print("|---|---|---|---|---|---|---|---|---|---|" + ("" if args.reach is None else "---|---|---|"))
     curves: dict[str, dict[float, list[float]]] = {}
     for variant in sorted(p for p in args.root.iterdir() if p.is_dir() and (keep is None or p.name in keep)):
         for run in sorted(variant.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
@@ -81,7 +93,12 @@ def main() -> None:
             share = share_after_first(rows, args.threshold)
             print(f"| {variant.name} | {head.get('seed')} | {status} | {fmt(first_reach(rows, args.threshold))} | "
                   f"{'' if share is None else f'{share:.0%}'} | {fmt(held)} | {held_wall} | {rows[-1]['reward']:.1f} | "
-                  f"{max(r['reward'] for r in rows):.1f} | {rows[-1]['wall_s']:.0f} |")
+                  f"{max(r['reward'] for r in rows):.1f} | {rows[-1]['wall_s']:.0f} |", end="")
+            if args.reach is not None:
+                bar = share_after_first(rows, args.threshold, args.reach)
+                met = "yes" if bar is not None and bar >= args.hold else "no"
+                print(f" {fmt(first_reach(rows, args.reach))} | {'' if bar is None else f'{bar:.0%}'} | {met} |", end="")
+            print()
             for r in rows:
                 curves.setdefault(variant.name, {}).setdefault(r["step"], []).append(r["reward"])
     print("\n## Mean eval return over seeds\n")

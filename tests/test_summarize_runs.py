@@ -53,3 +53,20 @@ def test_report_filters_variants_and_gives_the_wall_time_when_held(tmp_path):
     # variant, seed, status, first, share, held, wall when held, final, best, wall
     assert cells[3:7] == ["200", "100%", "200", "20"]
     assert not any(l.startswith("| b |") for l in out.splitlines())
+
+
+def test_reach_counts_from_the_first_maximum_and_says_whether_the_bar_is_met(tmp_path):
+    # 480 passes the threshold first; the bar counts from the first 500 (step 300) on.
+    r = rows([10, 480, 300, 500, 500, 460, 500, 500, 500, 500, 500, 500, 500])
+    assert summ.share_after_first(r, 475, 500) == 9 / 10
+    assert summ.share_after_first(r, 475) == 10 / 12
+    write_run(tmp_path / "a" / "seed_0", 0, [10, 480, 300, 500, 500, 460, 500, 500, 500, 500, 500, 500, 500])
+    write_run(tmp_path / "a" / "seed_1", 1, [10, 480, 490, 470])
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "summarize_runs.py"), str(tmp_path),
+                          "--threshold", "475", "--reach", "500"], capture_output=True, text=True, check=True).stdout
+    cells = {l.split("|")[2].strip(): [c.strip() for c in l.strip().strip("|").split("|")] for l in out.splitlines() if l.startswith("| a |")}
+    assert cells["0"][10:] == ["300", "90%", "yes"]
+    assert cells["1"][10:] == ["never", "", "no"]
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "summarize_runs.py"), str(tmp_path),
+                          "--threshold", "475", "--reach", "400"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "--reach" in bad.stderr

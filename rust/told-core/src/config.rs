@@ -283,8 +283,10 @@ impl Config {
                 // Gumbel MuZero's root search and LightZero's CartPole discount. With pUCT and the
                 // derived discount (0.99 on CartPole-v1) seed 3 never passed 152 in 15k steps (its
                 // prior collapsed onto one action) and seeds 3 and 4 with Gumbel kept dipping to
-                // 400-470 (episodes failing after 150-400 steps, which costs under 5% of the value
-                // at 0.99). With Gumbel at 0.997 both held 500 from 3,500 and 2,500 steps.
+                // 400-470 (their shortest evaluation episodes ended after 150-330 steps; an end 300
+                // steps away costs about 5% of the value at 0.99, 41% at 0.997). With Gumbel at
+                // 0.997 both held 500 from 3,500 and 2,500 steps, and 4 of 5 seeds met the hold bar
+                // over 30k steps. On CartPole-v0 it learns later than pUCT at 0.975 did (README).
                 c.search = "gumbel".into();
                 c.discount = Some(0.997);
             }

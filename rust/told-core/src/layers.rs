@@ -20,12 +20,21 @@ pub enum Act {
     Identity,
 }
 
-/// Mish, `x tanh(softplus(x))`, computed as `x n / (n + 2)` with `n = e^x (e^x + 2)`
-/// (the same function: tanh(ln(1 + e^x)) = n / (n + 2)). One exp instead of libtorch's
-/// tanh and log1p, and a cheap backward through plain arithmetic: on one CPU thread this is
-/// about 2x faster forward and 10x faster forward + backward than `Tensor::mish`.
-/// Inputs above 20 use e^20 (there Mish(x) = x to float precision).
+/// Mish, `x tanh(softplus(x))`, in one of two equal forms picked by whether a gradient will
+/// flow. Without one (planning, search, targets): `x n / (n + 2)` with `n = e^x (e^x + 2)`
+/// (tanh(ln(1 + e^x)) = n / (n + 2)), one exp and plain arithmetic, the fastest forward.
+/// With one (updates): `x * tanh(softplus(x))`, whose backward runs libtorch's fused softplus
+/// and tanh kernels; autograd through the arithmetic form records about twice as many ops.
+/// Measured side by side on one CPU thread, inputs 256 x 256 to 1024 x 384
+/// (`cargo run --release -p told-core --example mish_forms`): forward, the arithmetic form is
+/// 1.05-2.4x faster than softplus-tanh and 1.6-2.4x faster than `Tensor::mish`; forward +
+/// backward, softplus-tanh is 1.3-2.5x faster than the arithmetic form and 1.2-3x faster
+/// than `Tensor::mish`.
+/// Inputs above 20 use e^20 in the arithmetic form (there Mish(x) = x to float precision).
 pub fn mish(x: &Tensor) -> Tensor {
+    if x.requires_grad() {
+        return x * x.softplus().tanh();
+    }
     let t = x.clamp_max(20.0).exp();
     let n = &t * (&t + 2.0);
     x * &n / (n + 2.0)
@@ -126,13 +135,24 @@ impl Mlp {
         let mut p = params.iter();
         for s in &self.specs {
             let (w, b) = (p.next().expect("weight"), p.next().expect("bias"));
-            h = h.matmul(w) + b;
+            // The bias is added inside the matmul (one fused op, and one fewer in backward).
+            h = match (self.members, h.dim()) {
+                (None, 2) => b.addmm(&h, w),
+                (Some(_), 3) => b.baddbmm(&h, w, 1.0, 1.0),
+                _ => h.matmul(w) + b,
+            };
             if s.normed {
                 if s.dropout > 0.0 {
                     h = h.dropout(s.dropout, train);
                 }
                 let (g, beta) = (p.next().expect("ln weight"), p.next().expect("ln bias"));
-                h = h.layer_norm([s.out], None::<Tensor>, None::<Tensor>, 1e-5, true) * g + beta;
+                // A single network's affine LayerNorm is one op; an ensemble's per-member
+                // scale and shift ([E, 1, out]) are applied after it.
+                h = if self.members.is_none() {
+                    h.layer_norm([s.out], Some(g), Some(beta), 1e-5, true)
+                } else {
+                    h.layer_norm([s.out], None::<Tensor>, None::<Tensor>, 1e-5, true) * g + beta
+                };
             }
             h = match s.act {
                 Act::Mish => mish(&h),

@@ -71,10 +71,15 @@ impl Adam {
                 if !g.defined() {
                     continue;
                 }
-                let _ = self.m[i].g_mul_scalar_(self.beta1).g_add_(&(&g * (1.0 - self.beta1)));
-                let _ = self.v[i].g_mul_scalar_(self.beta2).g_add_(&(g.square() * (1.0 - self.beta2)));
-                let denom = self.v[i].sqrt() / bc2_sqrt + self.eps;
-                let update = &self.m[i] / denom * (self.lrs[i] / bc1);
+                // m <- beta1 m + (1 - beta1) g and v <- beta2 v + (1 - beta2) g^2 as lerps, and
+                // the step in place: 9 kernels and 3 temporaries per parameter (13 and 8 as
+                // separate products and sums).
+                let _ = self.m[i].lerp_(&g, 1.0 - self.beta1);
+                let _ = self.v[i].lerp_(&g.square(), 1.0 - self.beta2);
+                let mut denom = self.v[i].sqrt();
+                let _ = denom.g_div_scalar_(bc2_sqrt).g_add_scalar_(self.eps);
+                let mut update = &self.m[i] / &denom;
+                let _ = update.g_mul_scalar_(self.lrs[i] / bc1);
                 let _ = self.params[i].g_sub_(&update);
             }
         });

@@ -707,6 +707,10 @@ fn mlp_matches_torch_forward_and_parameter_gradients() {
                 vec![y],
                 wrt,
             ));
+            // Without a gradient (planning and targets) Mish takes its other form: the
+            // forward must match torch just the same.
+            let y0 = tch::no_grad(|| mlp.forward(&x, false));
+            cases.push(case(&mut rng, &format!("{label}, no grad"), "mlp", attrs.clone(), &[("x", &x)], &params, vec![y0], &[]));
         }
     }
     verify(cases);

@@ -78,9 +78,13 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
     write_report(out, report)
 }
 
+/// Evaluation episodes planned together in the `mppi_eval_step_ms` figure (SPEC §4's default).
+const EVAL_ROOTS: usize = 10;
+
 /// `told bench tdmpc2`: updates per second and milliseconds per action (MPPI and policy
-/// alone) for model sizes 1 and 5 and the CPU preset, on Pendulum-sized inputs, with the
-/// machine's 512-wide fp32 matmul rate measured in the same run.
+/// alone; MPPI also for one evaluation step of [`EVAL_ROOTS`] episodes) for model sizes 1
+/// and 5 and the CPU preset, on Pendulum-sized inputs, with the machine's 512-wide fp32
+/// matmul rate measured in the same run.
 pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, out: &Path) -> anyhow::Result<()> {
     use told_core::agent::{Agent, TdMpc2, Transition};
     use told_core::config::Config;
@@ -115,15 +119,22 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
         let o = obs.clone();
         agent.cfg.mpc = true;
         let mppi = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions)?;
+        // One evaluation step: the plans of 10 evaluation episodes in one batched call.
+        let roots: Vec<&[f32]> = vec![o.as_slice(); EVAL_ROOTS];
+        let mppi_eval = time(&mut || { let _ = agent.act_tensor(&roots, &[false; EVAL_ROOTS], true); Ok(()) }, actions)?;
         agent.cfg.mpc = false;
         let pol = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions * 10)?;
-        eprintln!("preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms  policy action {:>6.2} ms", agent.model.num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, pol * 1e3);
+        eprintln!(
+            "preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms ({EVAL_ROOTS} roots: {:>7.1} ms)  policy action {:>6.2} ms",
+            agent.model.num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, mppi_eval * 1e3, pol * 1e3
+        );
         // Each figure also in units of one 512x512x512 fp32 matmul at the rate measured above,
         // which compares across machines (the official code's figures were taken at ~50 GFLOP/s).
         let unit_ms = 2.0 * 512f64.powi(3) / (gflops * 1e9) * 1e3;
         rows.push(json!({
             "preset": preset, "model_size": cfg.model_size, "num_params": agent.model.num_params(),
             "update_ms": upd * 1e3, "updates_per_s": 1.0 / upd, "mppi_action_ms": mppi * 1e3, "policy_action_ms": pol * 1e3,
+            "mppi_eval_step_ms": mppi_eval * 1e3, "eval_roots": EVAL_ROOTS,
             "update_in_matmul_units": upd * 1e3 / unit_ms, "mppi_action_in_matmul_units": mppi * 1e3 / unit_ms,
             "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size,
         }));

@@ -35,9 +35,14 @@ pub fn mish(x: &Tensor) -> Tensor {
     if x.requires_grad() {
         return x * x.softplus().tanh();
     }
-    let t = x.clamp_max(20.0).exp();
-    let n = &t * (&t + 2.0);
-    x * &n / (n + 2.0)
+    // In place where possible: 7 kernels, 3 temporaries.
+    let mut t = x.clamp_max(20.0);
+    let _ = t.exp_();
+    let mut n = &t + 2.0;
+    let _ = n.g_mul_(&t);
+    let d = &n + 2.0;
+    let _ = n.g_mul_(x).g_div_(&d);
+    n
 }
 
 /// SimNorm over the last dim `[..., d]`, groups of `group` features (d divisible by group).

@@ -54,7 +54,8 @@ pub fn two_hot(x: &Tensor, bins: &Bins) -> Tensor {
 pub fn two_hot_inv(logits: &Tensor, bins: &Bins) -> Tensor {
     let centres = Tensor::linspace(bins.vmin, bins.vmax, bins.num_bins, (logits.kind(), logits.device()));
     let p = logits.softmax(-1, logits.kind());
-    symexp(&(p * centres).sum_dim_intlist(-1, true, logits.kind()))
+    // The weighted sum as a matrix-vector product: one kernel, no [..., num_bins] product.
+    symexp(&p.matmul(&centres.unsqueeze(1)))
 }
 
 /// Soft cross-entropy of logits `[..., num_bins]` against the two-hot encoding of scalar

@@ -18,7 +18,10 @@
 //!
 //! Batching: every model call of an iteration takes all `E * num_samples` trajectories of
 //! all roots at once, so a plan makes `iterations * (2H + 2)` model calls plus `2H - 1` for
-//! the policy rollouts, independently of E (see [`Mppi::plan`] for the exact count).
+//! the policy rollouts, independently of E (see [`Mppi::plan`] for the exact count). On the
+//! CPU the valuation goes through those calls in chunks of [`CPU_CHUNK_ROWS`] rows instead
+//! (cache-sized; one chunk's whole horizon before the next), so each call of an iteration is
+//! made once per chunk.
 //! Tensors stay on the device of `z`; randomness comes from libtorch's generator, so
 //! `tch::manual_seed` makes plans reproducible.
 //!
@@ -58,7 +61,18 @@ pub struct MppiConfig {
     /// In eval mode, return the first step of the final weighted mean rather than of an elite
     /// drawn by weight (TD-MPC2 draws; this is not in TD-MPC2, and off by default).
     pub eval_mean: bool,
+    /// On the CPU, trajectories are valued in chunks of at most this many rows, each chunk
+    /// through the whole horizon before the next (0: all rows at once). See [`CPU_CHUNK_ROWS`].
+    /// Not used on other devices, where one large batch is fastest.
+    pub chunk_rows: i64,
 }
+
+/// The CPU chunk of [`MppiConfig::chunk_rows`]. A chunk's activations (128 rows x 256 features,
+/// 128 KiB a tensor) stay in a core's cache through all the model calls of a horizon; valued
+/// all at once, the rows of 10 roots x 128 samples do not. Measured on one thread of this
+/// 2-core machine (cpu preset, `cargo run --release -p told-core --example plan_parts`): a
+/// model call costs about the same at 64 rows as at 128 and 1.2-1.9x more per row at 256-1280.
+pub const CPU_CHUNK_ROWS: i64 = 128;
 
 impl MppiConfig {
     /// The planner's settings for a run: the MPPI keys of `cfg`, the derived discount,
@@ -77,6 +91,7 @@ impl MppiConfig {
             terminal_q: cfg.terminal_q,
             action_dim: derived.action_dim as i64,
             eval_mean: cfg.mppi_eval_mean,
+            chunk_rows: CPU_CHUNK_ROWS,
         }
     }
 }
@@ -113,7 +128,8 @@ impl Mppi {
     /// 0, not from the warm start); `eval`: no exploration noise. Returns `[E, A]` actions in
     /// [-1, 1], of `z`'s kind, on `z`'s device.
     ///
-    /// Model calls per plan, each over a whole batch (P = num_pi_trajs, N = num_samples,
+    /// Model calls per plan, each over a whole batch (on the CPU, the valuation's calls once
+    /// per chunk of [`MppiConfig::chunk_rows`] rows) (P = num_pi_trajs, N = num_samples,
     /// I = iterations): with P > 0, the policy rollouts make H `pi_sample` and H - 1 `next`
     /// calls of `E * P` rows; each iteration makes H `reward` and H `next` calls plus one
     /// `pi_sample` and one `q_avg` of `E * N` rows (H - 1 `next` and no `pi_sample`/`q_avg`
@@ -190,8 +206,26 @@ impl Mppi {
     }
 
     /// Values `[E*N]` of the trajectories `actions` (`[H, E*N, A]`) from the latents `zs`
-    /// (`[E*N, latent]`); `disc` is `[discount^t]_{t<H}`, `disc_h` is `discount^H`.
+    /// (`[E*N, latent]`); `disc` is `[discount^t]_{t<H}`, `disc_h` is `discount^H`. On the
+    /// CPU in chunks of [`MppiConfig::chunk_rows`] rows.
     fn value(&self, model: &dyn LatentModel, zs: &Tensor, actions: &Tensor, disc: &Tensor, disc_h: f64) -> Tensor {
+        let rows = zs.size()[0];
+        let chunk = self.cfg.chunk_rows;
+        if chunk <= 0 || chunk >= rows || zs.device() != tch::Device::Cpu {
+            return self.value_rows(model, zs, actions, disc, disc_h);
+        }
+        let parts: Vec<Tensor> = (0..rows)
+            .step_by(chunk as usize)
+            .map(|start| {
+                let len = chunk.min(rows - start);
+                self.value_rows(model, &zs.narrow(0, start, len), &actions.narrow(1, start, len), disc, disc_h)
+            })
+            .collect();
+        Tensor::cat(&parts, 0)
+    }
+
+    /// [`Mppi::value`] of all the given rows at once.
+    fn value_rows(&self, model: &dyn LatentModel, zs: &Tensor, actions: &Tensor, disc: &Tensor, disc_h: f64) -> Tensor {
         let h = self.cfg.horizon;
         let mut z = zs.shallow_clone();
         let mut rewards = Vec::with_capacity(h as usize);
@@ -368,6 +402,7 @@ mod tests {
             terminal_q: true,
             action_dim: 2,
             eval_mean: false,
+            chunk_rows: 0,
         }
     }
 
@@ -598,6 +633,35 @@ mod tests {
         let calls = toy.calls.borrow();
         assert_eq!(calls.len() as i64, iters * (2 * h - 1));
         assert!(calls.iter().all(|&(name, rows)| rows == e * n && (name == "reward" || name == "next")), "{calls:?}");
+    }
+
+    #[test]
+    fn chunked_valuation_equals_valuing_all_rows_at_once() {
+        // Own process: libtorch's generator is global, and the other tests draw from it.
+        in_own_process("planner::mppi::tests::chunked_valuation_equals_valuing_all_rows_at_once", || {
+            // A deterministic prior, so the only randomness is the sampling noise, drawn before
+            // the valuation: the same seed gives the same samples, chunked or not.
+            let toy = Quad::new(TARGET, Prior::Optimal);
+            let xs = [[0.0, 0.0], [2.0, -2.0], [-1.5, 0.5]];
+            let (e, n, h) = (3i64, 512i64, 3i64);
+            let plan = |chunk_rows: i64| {
+                toy.calls.borrow_mut().clear();
+                tch::manual_seed(7);
+                let cfg = MppiConfig { chunk_rows, ..tdmpc2(h) };
+                let mut mppi = Mppi::new(cfg);
+                let a = rows(&mppi.plan(&toy, &states(&xs), &[true; 3], false));
+                (a, mppi.state().map(|m| rows(&m.view([-1, 2]))), toy.calls.borrow().clone())
+            };
+            let (a_all, mean_all, calls_all) = plan(0);
+            // 1536 rows in chunks of 100: 15 full chunks and one of 36.
+            let (a_chunked, mean_chunked, calls_chunked) = plan(100);
+            assert_eq!(a_all, a_chunked);
+            assert_eq!(mean_all, mean_chunked);
+            let reward_rows: Vec<i64> = calls_chunked.iter().filter(|(name, _)| *name == "reward").map(|&(_, r)| r).collect();
+            assert_eq!(reward_rows.len() as i64, 6 * 16 * h, "6 iterations x 16 chunks x H reward calls");
+            assert!(reward_rows.iter().all(|&r| r == 100 || r == 36), "{reward_rows:?}");
+            assert!(calls_all.iter().filter(|(name, _)| *name == "reward").all(|&(_, r)| r == e * n));
+        });
     }
 
     #[test]

@@ -136,7 +136,9 @@ impl Mlp {
     pub fn forward_with(&self, params: &[Tensor], x: &Tensor, train: bool) -> Tensor {
         let in_shape = x.size();
         let lead = &in_shape[..in_shape.len() - 1];
-        let mut h = if self.members.is_some() { x.reshape([-1, *in_shape.last().expect("a last dim")]) } else { x.shallow_clone() };
+        // Rows flattened to 2-D (a view for contiguous inputs), so every layer is one addmm
+        // (an ensemble: one baddbmm from its second layer on).
+        let mut h = x.reshape([-1, *in_shape.last().expect("a last dim")]);
         let mut p = params.iter();
         for s in &self.specs {
             let (w, b) = (p.next().expect("weight"), p.next().expect("bias"));
@@ -156,7 +158,7 @@ impl Mlp {
                 h = if self.members.is_none() {
                     h.layer_norm([s.out], Some(g), Some(beta), 1e-5, true)
                 } else {
-                    h.layer_norm([s.out], None::<Tensor>, None::<Tensor>, 1e-5, true) * g + beta
+                    beta.addcmul(&h.layer_norm([s.out], None::<Tensor>, None::<Tensor>, 1e-5, true), g)
                 };
             }
             h = match s.act {
@@ -165,17 +167,14 @@ impl Mlp {
                 Act::Identity => h,
             };
         }
-        match self.members {
-            None => h,
-            Some(_) => {
-                // The members of this parameter set (a subset of the ensemble may be passed).
-                let e = params[0].size()[0];
-                let mut out_shape = vec![e];
-                out_shape.extend_from_slice(lead);
-                out_shape.push(self.specs.last().expect("a layer").out);
-                h.reshape(&out_shape)
-            }
-        }
+        // The members of this parameter set lead (a subset of the ensemble may be passed).
+        let mut out_shape = match self.members {
+            None => vec![],
+            Some(_) => vec![params[0].size()[0]],
+        };
+        out_shape.extend_from_slice(lead);
+        out_shape.push(self.specs.last().expect("a layer").out);
+        h.reshape(&out_shape)
     }
 }
 

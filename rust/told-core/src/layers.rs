@@ -7,7 +7,7 @@
 //! Polyak targets) via [`Mlp::forward_with`].
 
 use tch::nn::{Init, Path};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// The nonlinearity that ends a layer.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,13 +45,69 @@ pub fn mish(x: &Tensor) -> Tensor {
     n
 }
 
+/// Up to this rate, [`dropout`] draws the dropped positions as geometric gaps; above it,
+/// libtorch's dropout (one random draw an element) is as cheap.
+const SPARSE_DROPOUT_MAX_P: f64 = 0.1;
+
+/// Inverted dropout: each element is zeroed with probability `p` independently and the rest
+/// scaled by `1 / (1 - p)`, as `Tensor::dropout` in training mode; identity when `!train`.
+/// For small `p` (TD-MPC2's Q networks use 0.01) the dropped positions are drawn as
+/// geometric gaps from libtorch's generator, about `n p` draws instead of `n`: libtorch's
+/// Bernoulli kernel draws one number an element, serially: 5.7-7.6 ms forward at size 1's
+/// 2 x 768-1,024 x 384 elements, 6-12x this form's time forward and 3.3-3.6x forward +
+/// backward (`examples/simnorm_dropout_forms.rs`).
+pub fn dropout(x: &Tensor, p: f64, train: bool) -> Tensor {
+    if !train || p <= 0.0 {
+        return x.shallow_clone();
+    }
+    if p > SPARSE_DROPOUT_MAX_P {
+        return x.dropout(p, true);
+    }
+    let n = x.numel() as f64;
+    // Enough gaps for all but ~1e-15 of draws at once.
+    let k = (n * p + 8.0 * (n * p * (1.0 - p)).sqrt() + 16.0).ceil() as i64;
+    let idx = dropped_positions(x.numel() as i64, p, k, x.device());
+    let mask = Tensor::full(x.size(), 1.0 / (1.0 - p), (x.kind(), x.device()));
+    let _ = mask.view([-1]).index_fill_(0, &idx, 0.0);
+    x * mask
+}
+
+/// The positions in `0..n` that [`dropout`] zeroes, each with probability `p` independently:
+/// the partial sums of gaps G ~ Geometric(p) (support 1, 2, ...) minus one, drawn `k` at a
+/// time until they pass the end.
+fn dropped_positions(n: i64, p: f64, k: i64, dev: tch::Device) -> Tensor {
+    let mut parts = Vec::new();
+    let mut last = -1.0;
+    while last < (n - 1) as f64 {
+        let mut gaps = Tensor::empty([k], (Kind::Double, dev));
+        let _ = gaps.geometric_(p);
+        let pos = gaps.cumsum(0, Kind::Double) + last;
+        last = pos.double_value(&[k - 1]);
+        parts.push(pos);
+    }
+    let pos = Tensor::cat(&parts, 0);
+    pos.masked_select(&pos.lt(n as f64)).to_kind(Kind::Int64)
+}
+
 /// SimNorm over the last dim `[..., d]`, groups of `group` features (d divisible by group).
 pub fn simnorm(x: &Tensor, group: i64) -> Tensor {
     let shape = x.size();
     let d = *shape.last().expect("at least one dim");
     let mut grouped = shape[..shape.len() - 1].to_vec();
     grouped.extend([d / group, group]);
-    x.reshape(&grouped).softmax(-1, x.kind()).reshape(&shape)
+    // The softmax written out: libtorch's softmax kernel over a last dim of 8 is slow on the
+    // CPU. At 128-1,280 rows by 64-128 this form is 2.7-7x faster forward and 1.1-1.7x
+    // forward + backward (`examples/simnorm_dropout_forms.rs`).
+    let y = x.reshape(&grouped);
+    let mut e = &y - y.amax(-1, true);
+    if x.requires_grad() {
+        let e = e.exp();
+        return (&e / e.sum_dim_intlist(-1, true, x.kind())).reshape(&shape);
+    }
+    let _ = e.exp_();
+    let s = e.sum_dim_intlist(-1, true, x.kind());
+    let _ = e.g_div_(&s);
+    e.reshape(&shape)
 }
 
 #[derive(Clone, Debug)]
@@ -150,7 +206,7 @@ impl Mlp {
             };
             if s.normed {
                 if s.dropout > 0.0 {
-                    h = h.dropout(s.dropout, train);
+                    h = dropout(&h, s.dropout, train);
                 }
                 let (g, beta) = (p.next().expect("ln weight"), p.next().expect("ln bias"));
                 // A single network's affine LayerNorm is one op; an ensemble's per-member
@@ -202,3 +258,57 @@ pub fn numel(params: &[Tensor]) -> i64 {
     params.iter().map(|p| p.numel() as i64).sum()
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::in_own_process;
+    use tch::Device;
+
+    #[test]
+    fn sparse_dropout_is_inverted_bernoulli_dropout() {
+        in_own_process("layers::tests::sparse_dropout_is_inverted_bernoulli_dropout", || {
+            let (p, n) = (0.01, 2_000_000i64);
+            let x = Tensor::rand([2, n / 2], (Kind::Float, Device::Cpu)) + 0.5;
+            tch::manual_seed(7);
+            let y = dropout(&x, p, true);
+            let dropped = y.eq(0.0);
+            // Kept elements scaled by exactly 1 / (1 - p).
+            let kept = (y.masked_select(&dropped.logical_not()) - x.masked_select(&dropped.logical_not()) * (1.0 / (1.0 - p))).abs().max();
+            assert!(kept.double_value(&[]) < 1e-6, "kept elements off by {kept:?}");
+            // The dropped share is p within 5 binomial standard deviations, in each quarter of
+            // the tensor (a short run of gaps would leave the end undropped).
+            let flat = dropped.view([-1]).to_kind(Kind::Float);
+            let q = n / 4;
+            for i in 0..4 {
+                let c = flat.narrow(0, i * q, q).sum(Kind::Float).double_value(&[]);
+                let (mean, sd) = (q as f64 * p, (q as f64 * p * (1.0 - p)).sqrt());
+                assert!((c - mean).abs() < 5.0 * sd, "quarter {i}: {c} dropped, expected {mean} +- {sd}");
+            }
+            // Gaps between consecutive drops are geometric: P(gap = 1) = p (adjacent drops).
+            let pos = flat.nonzero().view([-1]);
+            let gaps = pos.narrow(0, 1, pos.size()[0] - 1) - pos.narrow(0, 0, pos.size()[0] - 1);
+            let share_adjacent = gaps.eq(1).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
+            assert!((share_adjacent - p).abs() < 0.003, "P(gap 1) = {share_adjacent}");
+            // The same generator state, the same mask; the gradient is the mask.
+            tch::manual_seed(7);
+            let xg = x.detach().set_requires_grad(true);
+            let y2 = dropout(&xg, p, true);
+            assert!(y2.detach().equal(&y), "not reproducible from the seed");
+            y2.sum(Kind::Float).backward();
+            let want = dropped.logical_not().to_kind(Kind::Float) * (1.0 / (1.0 - p));
+            assert!(xg.grad().allclose(&want, 1e-6, 1e-7, false), "gradient is not the mask");
+            // Drawn a few gaps at a time (the loop that the one-shot draw almost never needs):
+            // the same rate, up to the end.
+            let few = dropped_positions(n, p, 10, Device::Cpu);
+            let (c, sd) = (few.size()[0] as f64, (n as f64 * p * (1.0 - p)).sqrt());
+            assert!((c - n as f64 * p).abs() < 5.0 * sd, "{c} positions drawn 10 gaps at a time");
+            let max = few.max().int64_value(&[]);
+            assert!(max < n && max > n - 2000, "last position {max} of {n}");
+            // Off in evaluation, and libtorch's own dropout above the sparse range.
+            assert!(dropout(&x, p, false).equal(&x));
+            let big = dropout(&x, 0.5, true).eq(0.0).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
+            assert!((big - 0.5).abs() < 0.01, "p = 0.5 dropped {big}");
+        });
+    }
+}

@@ -14,6 +14,25 @@ pub mod results;
 pub mod train;
 pub mod world_model;
 
+#[cfg(test)]
+pub(crate) mod test_util {
+    /// Runs `check` in a child process that runs only the test `name`, so no test on another
+    /// thread draws from libtorch's global generator in between (tests share it).
+    pub fn in_own_process(name: &str, check: impl FnOnce()) {
+        const CHILD: &str = "TOLD_TEST_OWN_PROCESS";
+        if std::env::var_os(CHILD).is_some() {
+            return check();
+        }
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([name, "--exact", "--test-threads=1"])
+            .env(CHILD, "1")
+            .output()
+            .unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success() && text.contains("1 passed"), "{text}");
+    }
+}
+
 pub use error::{Error, Result};
 
 /// The libtorch device for a `--device` name (`cpu`, `cuda`, `cuda:N`).

@@ -334,11 +334,15 @@ fn symlog_symexp_log_std_and_simnorm_match_torch() {
         &[("x", &[xl.shallow_clone()])],
     ));
 
-    for (shape, group) in [(vec![5, 32], 8), (vec![3, 4, 512], 8), (vec![7, 12], 4)] {
-        let x = randn(&mut rng, &shape, Kind::Float) * 2.0;
+    // Scale 200: exp overflows f32 unless the group's max is subtracted first.
+    for (shape, group, scale) in [(vec![5, 32], 8, 2.0), (vec![3, 4, 512], 8, 2.0), (vec![7, 12], 4, 2.0), (vec![6, 16], 8, 200.0)] {
+        let x = randn(&mut rng, &shape, Kind::Float) * scale;
         let xl = leaf(&x);
         let out = layers::simnorm(&xl, group);
-        let label = format!("simnorm {shape:?}/{group}");
+        // Without a gradient it takes its in-place form: the same values.
+        let no_grad = tch::no_grad(|| layers::simnorm(&x, group));
+        assert!(no_grad.allclose(&out.detach(), 1e-6, 1e-7, false), "simnorm without a gradient differs");
+        let label = format!("simnorm {shape:?}/{group} x{scale}");
         cases.push(case(
             &mut rng,
             &label,

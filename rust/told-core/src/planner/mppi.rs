@@ -638,7 +638,7 @@ mod tests {
     #[test]
     fn chunked_valuation_equals_valuing_all_rows_at_once() {
         // Own process: libtorch's generator is global, and the other tests draw from it.
-        in_own_process("planner::mppi::tests::chunked_valuation_equals_valuing_all_rows_at_once", || {
+        crate::test_util::in_own_process("planner::mppi::tests::chunked_valuation_equals_valuing_all_rows_at_once", || {
             // A deterministic prior, so the only randomness is the sampling noise, drawn before
             // the valuation: the same seed gives the same samples, chunked or not.
             let toy = Quad::new(TARGET, Prior::Optimal);
@@ -762,25 +762,9 @@ mod tests {
         }
     }
 
-    /// Runs `check` in a child process that runs only the test `name`, so no test on another
-    /// thread draws from libtorch's global generator in between (tests share it).
-    fn in_own_process(name: &str, check: impl FnOnce()) {
-        const CHILD: &str = "TOLD_MPPI_TEST_CHILD";
-        if std::env::var_os(CHILD).is_some() {
-            return check();
-        }
-        let out = std::process::Command::new(std::env::current_exe().unwrap())
-            .args([name, "--exact", "--test-threads=1"])
-            .env(CHILD, "1")
-            .output()
-            .unwrap();
-        let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-        assert!(out.status.success() && text.contains("1 passed"), "{text}");
-    }
-
     #[test]
     fn plans_are_reproducible_from_the_seed() {
-        in_own_process("planner::mppi::tests::plans_are_reproducible_from_the_seed", || {
+        crate::test_util::in_own_process("planner::mppi::tests::plans_are_reproducible_from_the_seed", || {
             // Same seed, same actions (eval and train, warm-started second plan included);
             // another seed, other training actions.
             let toy = Quad::new(TARGET, Prior::Uniform);

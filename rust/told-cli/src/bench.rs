@@ -144,7 +144,7 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
         "threads": threads, "omp_wait_policy": std::env::var("OMP_WAIT_POLICY").ok(),
         "matmul_512_gflops": gflops, "updates_timed": updates, "actions_timed": actions,
         "official_pytorch_single_thread": {
-            "note": "nicklashansen/tdmpc2 measured on this machine type, one thread (issue text); ~50 GFLOP/s matmul, so one unit = 5.37 ms",
+            "note": "nicklashansen/tdmpc2 measured on this machine type, one thread (the figures of the project's targets); ~50 GFLOP/s matmul, so one unit = 5.37 ms",
             "size_1": {"update_ms": 230, "mppi_action_ms": 330, "update_in_matmul_units": 42.8, "mppi_action_in_matmul_units": 61.4},
             "size_5": {"update_ms": 840, "mppi_action_ms": 860, "update_in_matmul_units": 156.4, "mppi_action_in_matmul_units": 160.1},
         },
@@ -198,7 +198,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
     let report = json!({
         "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",
         "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
-        "lightzero_reference": {"tree_ops_sims_per_s": 780000, "with_latent128_mlp_torch_sims_per_s": 15000, "note": "LightZero's compiled C++ tree, measured on this machine (issue text)"},
+        "lightzero_reference": {"tree_ops_sims_per_s": 780000, "with_latent128_mlp_torch_sims_per_s": 15000, "note": "LightZero's compiled C++ tree, measured on this machine (the figures of the project's targets)"},
         "results": rows,
     });
     write_report(out, report)

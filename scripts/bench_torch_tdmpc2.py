@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """PyTorch (CPU) timing baseline for TD-MPC2: one update step and one MPPI action.
 
-This file is NOT the official TD-MPC2 code. It is a self-contained re-creation, written for
-this project, that performs the same tensor operations as nicklashansen/tdmpc2 does for a
-single-task agent on state observations with torch.compile off (the model in
-tdmpc2/common/{layers,world_model,math,scale,init}.py and the agent's `_update`,
-`update_pi` and `_plan` in tdmpc2/tdmpc2.py), built the way that code builds them: modules
+This file is NOT the official TD-MPC2 code. It is a re-creation, written for this project
+(its math and layers are the parity oracle's, tests/torch_oracle.py), that performs the
+same tensor operations as nicklashansen/tdmpc2 does for a single-task agent on state
+observations with torch.compile off (the model in
+tdmpc2/common/{layers,world_model,math,scale,init}.py and the agent's `_update`, `update_pi`
+and `_plan` in tdmpc2/tdmpc2.py), built the way that code builds them: modules
 of nn.Linear / nn.LayerNorm / nn.Mish, the Q ensemble as stacked member parameters run by
 torch.func.functional_call under torch.vmap, eager autograd and torch.optim.Adam. Its only
 purpose is to time PyTorch against the Rust build (`told bench tdmpc2`) on the same machine,
@@ -31,6 +32,7 @@ Usage:
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from copy import deepcopy
@@ -109,51 +111,15 @@ def preset_cfg(name: str, **overrides) -> Cfg:
 
 
 # ---------------------------------------------------------------------------------------
-# Math (the operations of tdmpc2/common/math.py).
+# Math and layers: the official code's math.py and layers.py operations, shared with the
+# parity oracle of the Rust tests (tests/torch_oracle.py), so both time and check the same
+# PyTorch code.
 
-def symlog(x):
-    return torch.sign(x) * torch.log(1 + torch.abs(x))
-
-
-def symexp(x):
-    return torch.sign(x) * (torch.exp(torch.abs(x)) - 1)
-
-
-def two_hot(x, cfg: Cfg):
-    """Scalars [B, 1] -> soft two-hot targets [B, num_bins] over symlog space."""
-    x = torch.clamp(symlog(x), cfg.vmin, cfg.vmax).squeeze(1)
-    pos = (x - cfg.vmin) / cfg.bin_size
-    idx = torch.floor(pos)
-    frac = (pos - idx).unsqueeze(-1)
-    idx = idx.long().unsqueeze(1)
-    out = torch.zeros(x.shape[0], cfg.num_bins, device=x.device, dtype=x.dtype)
-    out = out.scatter(1, idx, 1 - frac)
-    return out.scatter(1, (idx + 1) % cfg.num_bins, frac)
-
-
-def two_hot_inv(logits, cfg: Cfg):
-    """Logits [..., num_bins] -> scalars [..., 1]: the expected bin, mapped back by symexp."""
-    bins = torch.linspace(cfg.vmin, cfg.vmax, cfg.num_bins, device=logits.device, dtype=logits.dtype)
-    expected = torch.sum(F.softmax(logits, dim=-1) * bins, dim=-1, keepdim=True)
-    return symexp(expected)
-
-
-def soft_ce(logits, target, cfg: Cfg):
-    return -(two_hot(target, cfg) * F.log_softmax(logits, dim=-1)).sum(-1, keepdim=True)
-
-
-def bounded_log_std(x, low, dif):
-    return low + 0.5 * dif * (torch.tanh(x) + 1)
-
-
-def gaussian_logprob(eps, log_std):
-    return (-0.5 * eps.pow(2) - log_std - 0.9189385175704956).sum(-1, keepdim=True)
-
-
-def squash(mu, pi, log_pi):
-    mu, pi = torch.tanh(mu), torch.tanh(pi)
-    log_pi = log_pi - torch.log(F.relu(1 - pi.pow(2)) + 1e-6).sum(-1, keepdim=True)
-    return mu, pi, log_pi
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from torch_oracle import (  # noqa: E402
+    SimNorm, gaussian_logprob, log_std as bounded_log_std, mlp, soft_ce, squash,
+    symexp, symlog, two_hot, two_hot_inv,
+)
 
 
 def gumbel_softmax_sample(p, temperature=1.0, dim=0):
@@ -163,44 +129,7 @@ def gumbel_softmax_sample(p, temperature=1.0, dim=0):
 
 
 # ---------------------------------------------------------------------------------------
-# Layers (the structure of tdmpc2/common/layers.py).
-
-class SimNorm(nn.Module):
-    """Softmax over consecutive groups of `dim` features."""
-
-    def __init__(self, dim: int):
-        super().__init__()
-        self.dim = dim
-
-    def forward(self, x):
-        shape = x.shape
-        return F.softmax(x.view(*shape[:-1], -1, self.dim), dim=-1).view(*shape)
-
-
-class NormedLinear(nn.Linear):
-    """nn.Linear, then dropout (when p > 0), LayerNorm and an activation (Mish by default)."""
-
-    def __init__(self, in_features, out_features, dropout=0.0, act=None):
-        super().__init__(in_features, out_features)
-        self.ln = nn.LayerNorm(out_features)
-        self.act = act if act is not None else nn.Mish(inplace=False)
-        self.dropout = nn.Dropout(dropout, inplace=False) if dropout else None
-
-    def forward(self, x):
-        x = super().forward(x)
-        if self.dropout is not None:
-            x = self.dropout(x)
-        return self.act(self.ln(x))
-
-
-def mlp(in_dim, hidden, out_dim, act=None, dropout=0.0):
-    """NormedLinear hidden layers (dropout on the first only); the output layer is a plain
-    nn.Linear, or a NormedLinear with `act` when one is given."""
-    dims = [in_dim] + list(hidden) + [out_dim]
-    layers = [NormedLinear(dims[i], dims[i + 1], dropout=dropout if i == 0 else 0.0) for i in range(len(dims) - 2)]
-    layers.append(NormedLinear(dims[-2], dims[-1], act=act) if act is not None else nn.Linear(dims[-2], dims[-1]))
-    return nn.Sequential(*layers)
-
+# Initialisation and the Q ensemble (the structure of tdmpc2/common/layers.py).
 
 def weight_init(m):
     if isinstance(m, nn.Linear):

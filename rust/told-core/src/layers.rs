@@ -258,7 +258,6 @@ pub fn numel(params: &[Tensor]) -> i64 {
     params.iter().map(|p| p.numel() as i64).sum()
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

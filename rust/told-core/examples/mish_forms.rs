@@ -1,6 +1,7 @@
 //! Times the forms of Mish side by side on one CPU thread, forward alone (no gradient) and
 //! forward + backward, and checks that their gradients agree: the measurement behind
-//! `told_core::layers::mish`. Run: `cargo run --release -p told-core --example mish_forms`.
+//! `told_core::layers::mish` (`fused` is what it runs on CPU f32 tensors).
+//! Run: `cargo run --release -p told-core --example mish_forms`.
 
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
@@ -18,15 +19,21 @@ fn sptanh(x: &Tensor) -> Tensor {
 fn native(x: &Tensor) -> Tensor {
     x.mish()
 }
+/// The fused CPU kernels (`layers::mish` on CPU f32 tensors).
+fn fused(x: &Tensor) -> Tensor {
+    told_core::layers::mish(x)
+}
 
 fn main() {
     tch::set_num_threads(1);
-    let fs: [(&str, fn(&Tensor) -> Tensor); 3] = [
+    type Form = (&'static str, fn(&Tensor) -> Tensor);
+    let fs: [Form; 4] = [
         ("custom", custom),
         ("softplus_tanh", sptanh),
         ("native", native),
+        ("fused", fused),
     ];
-    for &(rows, cols) in &[(768i64, 384i64), (1024, 384), (256, 256)] {
+    for &(rows, cols) in &[(768i64, 384i64), (1024, 384), (2048, 384), (256, 256)] {
         let x0 = Tensor::randn([rows, cols], (Kind::Float, Device::Cpu)) * 3.0;
         let g = Tensor::randn([rows, cols], (Kind::Float, Device::Cpu));
         for round in 0..2 {
@@ -56,9 +63,13 @@ fn main() {
         let x = x0.detach().set_requires_grad(true);
         (sptanh(&x) * &g).sum(Kind::Float).backward();
         let gb = x.grad().copy();
+        let x = x0.detach().set_requires_grad(true);
+        (fused(&x) * &g).sum(Kind::Float).backward();
+        let gc = x.grad().copy();
         println!(
-            "  max |grad diff| custom vs softplus_tanh {:.2e}",
-            (ga - gb).abs().max().double_value(&[])
+            "  max |grad diff| vs softplus_tanh: custom {:.2e}, fused {:.2e}",
+            (&ga - &gb).abs().max().double_value(&[]),
+            (&gc - &gb).abs().max().double_value(&[])
         );
     }
 }

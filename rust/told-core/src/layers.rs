@@ -20,18 +20,24 @@ pub enum Act {
     Identity,
 }
 
-/// Mish, `x tanh(softplus(x))`, in one of two equal forms picked by whether a gradient will
-/// flow. Without one (planning, search, targets): `x n / (n + 2)` with `n = e^x (e^x + 2)`
-/// (tanh(ln(1 + e^x)) = n / (n + 2)), one exp and plain arithmetic, the fastest forward.
-/// With one (updates): `x * tanh(softplus(x))`, whose backward runs libtorch's fused softplus
-/// and tanh kernels; autograd through the arithmetic form records about twice as many ops.
-/// Measured side by side on one CPU thread, inputs 256 x 256 to 1024 x 384
-/// (`cargo run --release -p told-core --example mish_forms`): forward, the arithmetic form is
-/// 1.05-2.4x faster than softplus-tanh and 1.6-2.4x faster than `Tensor::mish`; forward +
-/// backward, softplus-tanh is 1.3-2.5x faster than the arithmetic form and 1.2-3x faster
-/// than `Tensor::mish`.
+/// Mish, `x tanh(softplus(x))`. CPU f32 tensors go through the fused kernels of
+/// [`crate::kernels`]: one pass forward, and with a gradient a backward of one multiply.
+/// At 256 x 256 to 2,048 x 384 on one thread, forward alone takes 0.22-0.31x the time of
+/// the arithmetic form below, and forward + backward 0.54-0.64x that of softplus-tanh
+/// (`cargo run --release -p told-core --example mish_forms`).
+/// Elsewhere (CUDA) one of two equal libtorch forms, picked by whether a gradient will flow.
+/// Without one (planning, search, targets): `x n / (n + 2)` with `n = e^x (e^x + 2)`
+/// (tanh(ln(1 + e^x)) = n / (n + 2)), one exp and plain arithmetic, the fastest forward of
+/// libtorch's. With one (updates): `x * tanh(softplus(x))`, whose backward runs libtorch's
+/// fused softplus and tanh kernels; autograd through the arithmetic form records about twice
+/// as many ops. On the CPU, forward, the arithmetic form is 1.05-2.4x faster than
+/// softplus-tanh and 1.6-2.4x faster than `Tensor::mish`; forward + backward, softplus-tanh
+/// is 1.3-2.5x faster than the arithmetic form and 1.2-3x faster than `Tensor::mish`.
 /// Inputs above 20 use e^20 in the arithmetic form (there Mish(x) = x to float precision).
 pub fn mish(x: &Tensor) -> Tensor {
+    if crate::kernels::fusable(x) {
+        return if x.requires_grad() { crate::kernels::mish_tensor_grad(x) } else { crate::kernels::mish_tensor(x) };
+    }
     if x.requires_grad() {
         return x * x.softplus().tanh();
     }

@@ -188,8 +188,20 @@ def iqm_with_ci(finals: dict[str, np.ndarray], reps: int = REPS, seed: int = 0) 
     scores = {k: np.asarray(v, dtype=float).reshape(-1, 1) for k, v in finals.items() if len(v)}
     if not scores:
         return {}
-    point, ci = _quiet(lambda: library.get_interval_estimates(scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, random_state=np.random.RandomState(seed)))
-    return {k: (float(point[k][0]), float(ci[k][0][0]), float(ci[k][1][0])) for k in scores}
+    out = {}
+    # rliable's stratified bootstrap draws its resamples from numpy's global generator (the
+    # `random_state` it passes on goes unused), so each variant's CI is computed with that
+    # generator seeded, and its state restored after: a variant's CI then depends on its own
+    # runs only, not on the other variants of the call or on earlier draws.
+    for k, v in scores.items():
+        state = np.random.get_state()
+        np.random.seed(seed)
+        try:
+            point, ci = _quiet(lambda: library.get_interval_estimates({k: v}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps))
+        finally:
+            np.random.set_state(state)
+        out[k] = (float(point[k][0]), float(ci[k][0][0]), float(ci[k][1][0]))
+    return out
 
 
 def first_reach(steps: np.ndarray, values: np.ndarray, threshold: float) -> float | None:

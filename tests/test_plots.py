@@ -216,6 +216,15 @@ def test_iqm_is_rliables_interquartile_mean_with_a_ci():
     assert out["b"] == pytest.approx((3.0, 3.0, 3.0))
 
 
+def test_a_variants_iqm_ci_does_not_depend_on_the_others_in_the_call():
+    a = np.array([1.0, 2.0, 3.0, 4.0, 100.0, -50.0, 5.0, 6.0])
+    b = np.array([10.0, 0.0, 7.0, 3.0, 8.0])
+    alone = plots.iqm_with_ci({"a": a}, reps=300)["a"]
+    np.random.rand(7)  # draws in between change nothing
+    assert plots.iqm_with_ci({"b": b, "a": a}, reps=300)["a"] == alone
+    assert plots.iqm_with_ci({"a": a, "b": b, "c": a + 1}, reps=300)["a"] == alone
+
+
 def test_first_reach_and_first_held():
     s = np.array([0, 1, 2, 3, 4, 5])
     assert plots.first_reach(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1

@@ -270,6 +270,24 @@ mod tests {
     use crate::test_util::in_own_process;
     use tch::Device;
 
+    /// The libtorch forms (what CUDA runs; here reached with f64 tensors) against the fused
+    /// f32 kernels: the same values and gradients, with and without a gradient.
+    #[test]
+    fn mish_forms_agree_across_paths() {
+        let x64 = (Tensor::arange(4001, (Kind::Double, Device::Cpu)) * 0.01 - 20.0).reshape([-1, 1]);
+        let x32 = x64.to_kind(Kind::Float);
+        assert!(!crate::kernels::fusable(&x64) && crate::kernels::fusable(&x32));
+        let (a, b) = tch::no_grad(|| (mish(&x64), mish(&x32)));
+        assert!((a - b.to_kind(Kind::Double)).abs().max().double_value(&[]) < 1e-5);
+        let (x64, x32) = (x64.set_requires_grad(true), x32.set_requires_grad(true));
+        let (y64, y32) = (mish(&x64), mish(&x32));
+        assert!((&y64 - y32.to_kind(Kind::Double)).abs().max().double_value(&[]) < 1e-5);
+        let g64 = Tensor::run_backward(&[y64.sum(Kind::Double)], &[&x64], false, false);
+        let g32 = Tensor::run_backward(&[y32.sum(Kind::Float)], &[&x32], false, false);
+        assert!((&g64[0] - g32[0].to_kind(Kind::Double)).abs().max().double_value(&[]) < 1e-5);
+        assert!(g64[0].abs().max().double_value(&[]) > 0.5, "a gradient that could fail");
+    }
+
     #[test]
     fn sparse_dropout_is_inverted_bernoulli_dropout() {
         in_own_process("layers::tests::sparse_dropout_is_inverted_bernoulli_dropout", || {

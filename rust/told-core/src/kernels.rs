@@ -10,7 +10,7 @@
 //! With `t = e^x`, `n = t (t + 2)` and `d = n + 2`: `tanh(softplus(x)) = n / d`, so
 //! `mish(x) = x n / d` and `mish'(x) = n / d + 4 x t (t + 1) / d^2` (the sigmoid and sech^2
 //! of the chain rule in terms of `t`). Above 20, `mish(x) = x` and `mish'(x) = 1` to f32
-//! precision. `e^x` is a Cephes-style polynomial (about 1 ulp), written so the compiler
+//! precision. `e^x` is a Cephes-style polynomial (within 3e-7 relative), written so the compiler
 //! vectorises the loop; on x86-64 the loops are compiled for AVX-512 and for AVX2 (+ FMA)
 //! as well, and the widest the CPU has is picked at run time. Large tensors are split over
 //! libtorch's intra-op thread count.
@@ -21,7 +21,7 @@ const LINEAR_ABOVE: f32 = 20.0;
 const EXP_MIN: f32 = -87.0;
 
 /// `e^x` for `x` in `[EXP_MIN, LINEAR_ABOVE]`: `2^k p(r)` with `r = x - k ln 2`, `|r| <= ln2/2`
-/// (Cephes `expf`, degree-5 polynomial in `r` after `1 + r`; relative error about 1e-7).
+/// (Cephes `expf`, degree-5 polynomial in `r` after `1 + r`; relative error below 3e-7).
 #[inline(always)]
 fn exp_poly(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;

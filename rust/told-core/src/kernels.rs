@@ -151,6 +151,10 @@ pub fn fusable(x: &tch::Tensor) -> bool {
     x.device() == tch::Device::Cpu && x.kind() == tch::Kind::Float && x.numel() > 0
 }
 
+fn assert_fusable(x: &tch::Tensor) {
+    assert!(fusable(x), "the fused Mish kernels take non-empty CPU f32 tensors, not {:?} {:?} (use layers::mish, which falls back to libtorch's ops)", x.device(), x.kind());
+}
+
 /// The f32 data of a contiguous CPU tensor, to read.
 ///
 /// SAFETY (for the caller): `t` is contiguous, f32 and on the CPU, and nothing writes to its
@@ -195,8 +199,10 @@ fn split<const N: usize>(x: &[f32], outs: [&mut [f32]; N], f: impl Fn(&[f32], [&
     });
 }
 
-/// Mish of a CPU f32 tensor without autograd: one pass. `x` must satisfy [`fusable`].
+/// Mish of a CPU f32 tensor without autograd: one pass. Panics unless `x` satisfies
+/// [`fusable`] (the raw data access below is only sound for such tensors).
 pub fn mish_tensor(x: &tch::Tensor) -> tch::Tensor {
+    assert_fusable(x);
     let x = x.contiguous();
     let y = x.empty_like();
     // SAFETY: both are fresh or contiguous f32 CPU tensors; `y` is new, so it shares no
@@ -211,8 +217,9 @@ pub fn mish_tensor(x: &tch::Tensor) -> tch::Tensor {
 /// Mish of a CPU f32 tensor that autograd records as `c + x g` with `g = mish'(x)` and
 /// `c = mish(x) - x g` constants: the backward is one multiply by `g`. The gradient is
 /// exact; a second derivative through it is not (`g` is a constant to autograd; nothing
-/// here differentiates twice). `x` must satisfy [`fusable`].
+/// here differentiates twice). Panics unless `x` satisfies [`fusable`].
 pub fn mish_tensor_grad(x: &tch::Tensor) -> tch::Tensor {
+    assert_fusable(x);
     let (g, c) = tch::no_grad(|| {
         let xc = x.contiguous();
         let (g, c) = (xc.empty_like(), xc.empty_like());
@@ -358,5 +365,9 @@ mod tests {
         let gw = Tensor::run_backward(&[(&want * &gy).sum(Kind::Float)], &[&x], true, false);
         let gg = Tensor::run_backward(&[(&got * &gy).sum(Kind::Float)], &[&x], true, false);
         assert!(tol(&gg[0], &gw[0], 1e-5) <= 1e-5, "gradients differ");
+        // Tensors the raw kernels cannot read are refused, not read.
+        let f64x = Tensor::zeros([3], (Kind::Double, Device::Cpu));
+        assert!(std::panic::catch_unwind(|| mish_tensor(&f64x)).is_err());
+        assert!(std::panic::catch_unwind(|| mish_tensor_grad(&f64x)).is_err());
     }
 }

@@ -157,6 +157,11 @@ pub struct Config {
     pub visit_temperature_steps: u64,
     /// Gumbel search: the most actions considered at the root.
     pub max_considered_actions: i64,
+    /// Gumbel search: the scale c in sigma(q) = (50 + max_a N(a)) c q of the min-max scaled
+    /// completed Q values (mctx's `value_scale`). With two actions the scaled Q values are
+    /// always 0 and 1, so c sets how far the improved policy and the chosen action lean to
+    /// the better one: with 25 simulations, 0.1 gives a 6.2 logit gap, 0.02 a 1.2 one.
+    pub gumbel_value_scale: f64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
     /// to the search policy instead, MuZero's way; the default: on CartPole-v0 the policy loss
     /// alone collapsed the prior to one action, eval 9.8 at 1,000 steps, against 113.8 at 500
@@ -229,6 +234,7 @@ impl Default for Config {
             visit_temperature_end: 0.25,
             visit_temperature_steps: 0,
             max_considered_actions: 16,
+            gumbel_value_scale: 0.1,
             search_teacher: "replace".into(),
             teacher_coef: 1.0,
         }
@@ -482,6 +488,9 @@ impl Config {
             if !allowed.contains(&v.as_str()) {
                 return err(k, &format!("one of {}", allowed.join(", ")), v);
             }
+        }
+        if !(self.gumbel_value_scale > 0.0 && self.gumbel_value_scale.is_finite()) {
+            return err("gumbel_value_scale", "a positive number", &self.gumbel_value_scale.to_string());
         }
         if self.simulations < 1 || self.max_considered_actions < 1 {
             return err("simulations and max_considered_actions", "at least 1", &format!("{}, {}", self.simulations, self.max_considered_actions));

@@ -350,7 +350,11 @@ impl TdMpc2 {
     /// The tree search's settings for this run.
     fn search_config(&self) -> SearchConfig {
         let kind = if self.cfg.search == "gumbel" {
-            SearchKind::Gumbel(GumbelConfig { max_considered: self.cfg.max_considered_actions as usize, ..GumbelConfig::default() })
+            SearchKind::Gumbel(GumbelConfig {
+                max_considered: self.cfg.max_considered_actions as usize,
+                value_scale: self.cfg.gumbel_value_scale,
+                ..GumbelConfig::default()
+            })
         } else {
             SearchKind::Puct
         };

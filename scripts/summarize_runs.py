@@ -80,7 +80,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|" + ("" if args.reach is None else "---|---|---|"))
     curves: dict[str, dict[float, list[float]]] = {}
     for variant in sorted(p for p in args.root.iterdir() if p.is_dir() and (keep is None or p.name in keep)):
-        for run in sorted(variant.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
+        # Run folders are seed_<N>; anything else beside them (a log file) is not a run.
+        runs = [p for p in variant.glob("seed_*") if p.is_dir() and p.name[5:].isdigit()]
+        for run in sorted(runs, key=lambda p: int(p.name[5:])):
             if not (run / "eval.csv").exists():
                 continue
             head = json.loads((run / "run.json").read_text())

@@ -160,7 +160,9 @@ pub struct Config {
     /// Gumbel search: the scale c in sigma(q) = (50 + max_a N(a)) c q of the min-max scaled
     /// completed Q values (mctx's `value_scale`). With two actions the scaled Q values are
     /// always 0 and 1, so c sets how far the improved policy and the chosen action lean to
-    /// the better one: with 25 simulations, 0.1 gives a 6.2 logit gap, 0.02 a 1.2 one.
+    /// the better one: with 25 simulations, 0.1 gives a 6.2 logit gap, 0.02 a 1.2 one. On
+    /// CartPole-v0, 0.02 held 195 by 1,500 env steps in 4 of 5 seeds (0.1: 1 of 5); on v1 it
+    /// held no sooner (results/told_zero_cartpole_v0/README.md).
     pub gumbel_value_scale: f64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
     /// to the search policy instead, MuZero's way; the default: on CartPole-v0 the policy loss
@@ -585,6 +587,10 @@ mod tests {
         assert!(e.contains("horizon = 0 is out of range"), "{e}");
         let e = c.set("tau=2").unwrap_err().to_string();
         assert!(e.contains("(0, 1]"), "{e}");
+        let e = c.set("gumbel_value_scale=0").unwrap_err().to_string();
+        assert!(e.contains("gumbel_value_scale") && e.contains("positive"), "{e}");
+        c.set("gumbel_value_scale=0.02").unwrap();
+        assert_eq!(c.gumbel_value_scale, 0.02);
         let e = c.set("model_size=7").unwrap_err().to_string();
         assert!(e.contains("1, 5, 19, 48, 317"), "{e}");
         let e = c.set("horizon").unwrap_err().to_string();

@@ -492,7 +492,7 @@ impl Config {
             }
         }
         if !(self.gumbel_value_scale > 0.0 && self.gumbel_value_scale.is_finite()) {
-            return err("gumbel_value_scale", "a positive number", &self.gumbel_value_scale.to_string());
+            return err("gumbel_value_scale", "a positive number", &self.gumbel_value_scale);
         }
         if self.simulations < 1 || self.max_considered_actions < 1 {
             return err("simulations and max_considered_actions", "at least 1", &format!("{}, {}", self.simulations, self.max_considered_actions));

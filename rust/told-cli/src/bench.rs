@@ -167,8 +167,11 @@ pub fn matmul_gflops() -> f64 {
 }
 
 /// `told bench told-zero`: search throughput, side by side the two ways LightZero's C++ tree
-/// is quoted: the tree operations alone (a table model), and with a latent-128 MLP world
-/// model in libtorch on one thread. Root-simulations per second (one per root per simulation).
+/// is quoted: the tree operations alone (a table model read in place, no tensors; also with
+/// the latents kept in a tensor, as the libtorch search keeps them, and the model's time
+/// taken out), and with a latent-128 MLP world model on one thread, frozen into plain Rust
+/// (what TOLD-ZERO searches with on the CPU) and in libtorch. Root-simulations per second
+/// (one per root per simulation).
 pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, out: &Path) -> anyhow::Result<()> {
     use told_core::config::Config;
     use told_core::planner::mcts::{self, SearchConfig, SearchKind};
@@ -189,11 +192,27 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
             let _ = tch::no_grad(|| mcts::search(&model, &z, &scfg, None, None));
         }
         let with_model = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
+        // The same model frozen into plain Rust (what TOLD-ZERO searches with on the CPU).
+        let frozen = told_core::frozen::FrozenModel::new(&model);
+        let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
+        let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
+        let t0 = Instant::now();
+        for _ in 0..searches {
+            let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
+        }
+        let with_frozen = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
         eprintln!(
-            "{name:<6} {roots} roots x {simulations} sims, {actions} actions: tree ops alone {:>10.0} sims/s, with the latent-128 MLP model {:>8.0} sims/s",
-            tree.tree_sims_per_sec, with_model
+            "{name:<6} {roots} roots x {simulations} sims, {actions} actions: tree ops alone {:>9.0} sims/s ({:>7.0} with tensor latents); with the latent-128 MLP model {:>6.0} sims/s frozen, {:>6.0} libtorch",
+            tree.tree_only_sims_per_sec, tree.tree_sims_per_sec, with_frozen, with_model
         );
-        rows.push(json!({"search": name, "tree_ops_sims_per_s": tree.tree_sims_per_sec, "table_model_sims_per_s": tree.sims_per_sec, "mlp_model_sims_per_s": with_model}));
+        rows.push(json!({
+            "search": name,
+            "tree_ops_sims_per_s": tree.tree_only_sims_per_sec,
+            "tensor_latents_tree_ops_sims_per_s": tree.tree_sims_per_sec,
+            "table_model_sims_per_s": tree.sims_per_sec,
+            "frozen_mlp_model_sims_per_s": with_frozen,
+            "libtorch_mlp_model_sims_per_s": with_model,
+        }));
     }
     let report = json!({
         "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",

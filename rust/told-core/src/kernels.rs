@@ -100,6 +100,13 @@ fn simd() -> Simd {
     })
 }
 
+/// Whether the CPU has AVX2 and FMA (the widest units other kernels, e.g.
+/// [`crate::frozen`]'s, are compiled for).
+#[cfg(target_arch = "x86_64")]
+pub fn has_avx2_fma() -> bool {
+    matches!(simd(), Simd::Avx512 | Simd::Avx2)
+}
+
 /// The same loop compiled for AVX-512 and for AVX2 (+ FMA), picked at run time.
 macro_rules! dispatch {
     ($loop:ident, $avx512:ident, $avx2:ident, ($($arg:ident: $ty:ty),*)) => {

@@ -178,6 +178,12 @@ impl Mlp {
         &self.params
     }
 
+    /// Per layer, in order: `(in, out, normed, act)` (a normed layer's parameters are weight,
+    /// bias, LayerNorm weight and bias; a plain one's weight and bias).
+    pub fn layer_shapes(&self) -> Vec<(i64, i64, bool, Act)> {
+        self.specs.iter().map(|s| (s.inp, s.out, s.normed, s.act)).collect()
+    }
+
     /// Sets the last layer's weight to zero (TD-MPC2 does so for the reward and Q heads).
     pub fn zero_last_weight(&mut self) {
         let i = self.params.len() - if self.specs.last().is_some_and(|s| s.normed) { 4 } else { 2 };

@@ -5,6 +5,7 @@ pub mod buffer;
 pub mod config;
 mod error;
 pub mod eval;
+pub mod frozen;
 pub mod kernels;
 pub mod layers;
 pub mod math;

@@ -118,6 +118,11 @@ impl WorldModel {
         self.termination.as_ref().map(|t| t.forward(z, false))
     }
 
+    /// The number of Q heads in the ensemble.
+    pub fn num_q(&self) -> i64 {
+        self.num_q
+    }
+
     pub fn device(&self) -> Device {
         self.vs.device()
     }

@@ -15,6 +15,7 @@ use super::{Agent, Transition};
 use crate::buffer::{Batch, NStep, ReplayBuffer as Buffer};
 use crate::config::{Config, Derived};
 use crate::eval::derive_seed;
+use crate::frozen::FrozenModel;
 use crate::math;
 use crate::optim::Adam;
 use crate::planner::mcts::{self, GumbelConfig, QNorm, SearchConfig, SearchKind};
@@ -54,6 +55,8 @@ impl UpdateInfo {
 pub struct TdMpc2 {
     pub cfg: Config,
     pub derived: Derived,
+    /// The world model. Its parameters change in [`TdMpc2::update`] and `load`; code that
+    /// changes them otherwise must call [`TdMpc2::model_changed`] before the next search.
     pub model: WorldModel,
     optim: Adam,
     pi_optim: Adam,
@@ -78,6 +81,9 @@ pub struct TdMpc2 {
     kind: AgentKind,
     /// TOLD-ZERO: the policy target of the last training-env search, stored with its transition.
     last_search_policy: Option<Vec<f32>>,
+    /// TOLD-ZERO on the CPU: the frozen copy of the model the search runs on, and the update
+    /// count it was copied at.
+    frozen: Option<(u64, FrozenModel)>,
 }
 
 /// The three agents one implementation serves.
@@ -164,6 +170,7 @@ impl TdMpc2 {
             device,
             kind,
             last_search_policy: None,
+            frozen: None,
         })
     }
 
@@ -377,6 +384,12 @@ impl TdMpc2 {
         self.cfg.visit_temperature_start + frac * (self.cfg.visit_temperature_end - self.cfg.visit_temperature_start)
     }
 
+    /// Drops the tree search's frozen copy of the model: the next search copies the model
+    /// afresh. Call after changing the model's parameters outside `update` and `load`.
+    pub fn model_changed(&mut self) {
+        self.frozen = None;
+    }
+
     /// TOLD-ZERO's actions: one batched search from every observation's latent; visit counts
     /// sampled with the scheduled temperature while collecting, the argmax in evaluation.
     /// Keeps the search policy (the teacher target) of the last training-env search.
@@ -385,10 +398,20 @@ impl TdMpc2 {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let o = self.obs_tensor(obs);
         let cfg = self.search_config();
-        let out = tch::no_grad(|| {
-            let z = self.model.encode(&o);
-            if eval { mcts::search(&self.model, &z, &cfg, None, None) } else { mcts::search(&self.model, &z, &cfg, Some(&mut rng), None) }
-        });
+        let z = tch::no_grad(|| self.model.encode(&o));
+        let rng_opt: Option<&mut dyn rand::RngCore> = if eval { None } else { Some(&mut rng) };
+        let out = if self.device == Device::Cpu {
+            // The search's small batches run on the frozen copy (crate::frozen), refreshed
+            // after every update.
+            if self.frozen.as_ref().is_none_or(|(u, _)| *u != self.updates) {
+                self.frozen = Some((self.updates, FrozenModel::new(&self.model)));
+            }
+            let frozen = &self.frozen.as_ref().expect("just made").1;
+            let zf = Vec::<f32>::try_from(z.to_kind(Kind::Float).contiguous().view([-1])).expect("float latents");
+            mcts::search_frozen(frozen, &zf, &cfg, rng_opt, None)
+        } else {
+            tch::no_grad(|| mcts::search(&self.model, &z, &cfg, rng_opt, None))
+        };
         let temperature = if eval { 0.0 } else { self.visit_temperature() };
         let actions = mcts::select_action(&out, temperature, &mut rng);
         if !eval {
@@ -442,6 +465,7 @@ impl TdMpc2 {
         self.episode_open = meta["episode_open"].as_bool().unwrap_or(false);
         self.mppi_train.reset();
         self.mppi_eval.reset();
+        self.model_changed();
         Ok(())
     }
 }

@@ -42,8 +42,8 @@ pub mod tree;
 #[cfg(test)]
 mod tests;
 
-pub use search::{SearchOutput, dirichlet_noise, sample_by_visits, search, select_action};
-pub use table::{TableModel, TreeOpsBench, bench_tree_ops};
+pub use search::{SearchOutput, dirichlet_noise, sample_by_visits, search, search_frozen, select_action};
+pub use table::{TableModel, TreeOpsBench, bench_tree_ops, search_table};
 pub use tree::Tree;
 
 /// How pUCT normalises Q values (Gumbel search ignores it: it uses completed Q values).

@@ -10,6 +10,7 @@ use super::select::{
 };
 use super::tree::{ROOT, Tree};
 use super::{GumbelConfig, SearchConfig, SearchKind};
+use crate::frozen::FrozenModel;
 use crate::planner::DiscreteLatentModel;
 
 /// What a search returns. `B` roots, `A` actions; `[B, A]` arrays are row-major.
@@ -42,6 +43,9 @@ pub struct SearchOutput {
     pub gumbel_action: Option<Vec<i64>>,
     /// The whole tree, for inspection.
     pub tree: Tree,
+    /// `[B * N, latent]`: the latent of node `n` of root `b` in row `b * N + n` (zeros for
+    /// nodes never expanded).
+    pub latents: Tensor,
 }
 
 impl SearchOutput {
@@ -96,6 +100,111 @@ fn simulate(tree: &Tree, b: usize, cfg: &SearchConfig, rule: &Rule<'_>, stats: &
     }
 }
 
+/// The model side of a search: where the nodes' latents live (row `b * N + node`) and the
+/// batched model calls on them. Two: libtorch tensors ([`search`]) and the frozen plain-Rust
+/// copy of the world model ([`search_frozen`]).
+pub(super) trait Expander {
+    /// The roots' priors `[B, A]` and values `[B]`; stores the root latents in rows `rows`.
+    fn roots(&mut self, rows: &[usize]) -> (Vec<f64>, Vec<f64>);
+    /// Expands the edges `(parents[b], actions[b])` into the rows `children[b]`.
+    fn expand(&mut self, parents: &[usize], actions: &[usize], children: &[usize]) -> Expansion;
+    /// Every node's latent, `[B * N, latent]`.
+    fn into_latents(self) -> Tensor;
+}
+
+/// What one batched expansion returns, per root.
+pub(super) struct Expansion {
+    pub reward: Vec<f64>,
+    pub prior: Vec<f64>,
+    pub value: Vec<f64>,
+    pub continuation: Option<Vec<f64>>,
+}
+
+struct TensorExpander<'a> {
+    model: &'a dyn DiscreteLatentModel,
+    root_z: &'a Tensor,
+    latents: Tensor,
+    b_len: usize,
+    a_len: usize,
+    latent: i64,
+}
+
+fn rows_tensor(rows: &[usize], device: Device) -> Tensor {
+    let ids: Vec<i64> = rows.iter().map(|&r| r as i64).collect();
+    Tensor::from_slice(&ids).to_device(device)
+}
+
+impl Expander for TensorExpander<'_> {
+    fn roots(&mut self, rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+        let (prior, value) = self.model.prior_and_value(self.root_z);
+        let ids = rows_tensor(rows, self.latents.device());
+        let _ = self.latents.index_copy_(0, &ids, &self.root_z.to_kind(self.latents.kind()));
+        (to_f64(&prior, self.b_len * self.a_len, "root prior"), to_f64(&value, self.b_len, "root value"))
+    }
+
+    fn expand(&mut self, parents: &[usize], actions: &[usize], children: &[usize]) -> Expansion {
+        let device = self.latents.device();
+        let z_parent = self.latents.index_select(0, &rows_tensor(parents, device));
+        let act: Vec<i64> = actions.iter().map(|&a| a as i64).collect();
+        let (reward, z_child) = self.model.recurrent(&z_parent, &Tensor::from_slice(&act).to_device(device));
+        assert_eq!(z_child.size(), [self.b_len as i64, self.latent], "MCTS: recurrent must return latents [B, latent]");
+        let (prior, value) = self.model.prior_and_value(&z_child);
+        let continuation = self.model.continuation(&z_child).map(|c| to_f64(&c, self.b_len, "continuation"));
+        let _ = self.latents.index_copy_(0, &rows_tensor(children, device), &z_child.to_kind(self.latents.kind()));
+        Expansion {
+            reward: to_f64(&reward, self.b_len, "reward"),
+            prior: to_f64(&prior, self.b_len * self.a_len, "prior"),
+            value: to_f64(&value, self.b_len, "value"),
+            continuation,
+        }
+    }
+
+    fn into_latents(self) -> Tensor {
+        self.latents
+    }
+}
+
+struct FrozenExpander<'a> {
+    model: &'a FrozenModel,
+    root_z: &'a [f32],
+    /// `[B * N, latent]`, row-major.
+    latents: Vec<f32>,
+}
+
+fn widen(x: &[f32]) -> Vec<f64> {
+    x.iter().map(|&v| v as f64).collect()
+}
+
+impl Expander for FrozenExpander<'_> {
+    fn roots(&mut self, rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+        let d = self.model.latent_dim;
+        for (b, &r) in rows.iter().enumerate() {
+            self.latents[r * d..(r + 1) * d].copy_from_slice(&self.root_z[b * d..(b + 1) * d]);
+        }
+        let (prior, value) = self.model.prior_and_value(self.root_z);
+        (widen(&prior), widen(&value))
+    }
+
+    fn expand(&mut self, parents: &[usize], actions: &[usize], children: &[usize]) -> Expansion {
+        let d = self.model.latent_dim;
+        let mut z_parent = Vec::with_capacity(parents.len() * d);
+        for &p in parents {
+            z_parent.extend_from_slice(&self.latents[p * d..(p + 1) * d]);
+        }
+        let (reward, z_child) = self.model.recurrent(&z_parent, actions);
+        let (prior, value) = self.model.prior_and_value(&z_child);
+        let continuation = self.model.continuation(&z_child).map(|c| widen(&c));
+        for (b, &c) in children.iter().enumerate() {
+            self.latents[c * d..(c + 1) * d].copy_from_slice(&z_child[b * d..(b + 1) * d]);
+        }
+        Expansion { reward: widen(&reward), prior: widen(&prior), value: widen(&value), continuation }
+    }
+
+    fn into_latents(self) -> Tensor {
+        Tensor::from_slice(&self.latents).view([-1, self.model.latent_dim as i64])
+    }
+}
+
 /// Searches from `B` roots at once.
 ///
 /// - `root_z`: `[B, latent]` root latents (any float kind and device; the tree's latents
@@ -114,7 +223,7 @@ pub fn search(
     model: &dyn DiscreteLatentModel,
     root_z: &Tensor,
     cfg: &SearchConfig,
-    mut rng: Option<&mut dyn RngCore>,
+    rng: Option<&mut dyn RngCore>,
     gumbel: Option<&Tensor>,
 ) -> SearchOutput {
     cfg.validate();
@@ -122,94 +231,119 @@ pub fn search(
     let (b_len, latent) = (root_z.size()[0] as usize, root_z.size()[1]);
     let a_len = model.num_actions() as usize;
     assert!(a_len >= 1, "MCTS: the model has no actions");
-    let n_sims = cfg.num_simulations;
-    let n_len = n_sims + 1;
-    let device = root_z.device();
+    let n_len = cfg.num_simulations + 1;
     tch::no_grad(|| {
-        let mut tree = Tree::new(b_len, n_len, a_len, cfg.discount, latent, root_z.kind(), device);
-
-        // The roots: priors (with noise), values and latents.
-        let (prior, value) = model.prior_and_value(root_z);
-        let mut root_prior = to_f64(&prior, b_len * a_len, "root prior");
-        let value = to_f64(&value, b_len, "root value");
-        if let (SearchKind::Puct, Some(rng)) = (&cfg.kind, rng.as_deref_mut()) {
-            let f = cfg.dirichlet_fraction;
-            if f > 0.0 {
-                for row in root_prior.chunks_mut(a_len) {
-                    let noise = dirichlet_noise(rng, cfg.dirichlet_alpha, a_len);
-                    row.iter_mut().zip(&noise).for_each(|(p, e)| *p = (1.0 - f) * *p + f * e);
-                }
-            }
-        }
-        for b in 0..b_len {
-            tree.expand(b, ROOT, None, 0.0, &root_prior[b * a_len..(b + 1) * a_len], value[b]);
-        }
-        let root_rows: Vec<i64> = (0..b_len).map(|b| (b * n_len) as i64).collect();
-        tree.write_latents(&root_rows, root_z);
-        tree.len = 1;
-
-        // Gumbel's root noise and its sequential-halving schedule.
-        let (gumbel_noise, considered) = match &cfg.kind {
-            SearchKind::Puct => (None, Vec::new()),
-            SearchKind::Gumbel(g) => {
-                let noise = match (gumbel, rng) {
-                    (Some(t), _) => to_f64(t, b_len * a_len, "fixed Gumbel noise"),
-                    (None, Some(rng)) => {
-                        let d = Gumbel::new(0.0, 1.0).expect("standard Gumbel");
-                        (0..b_len * a_len).map(|_| g.gumbel_scale * d.sample(rng)).collect()
-                    }
-                    (None, None) => vec![0.0; b_len * a_len],
-                };
-                (Some(noise), considered_visit_sequence(a_len.min(g.max_considered), n_sims))
-            }
-        };
-        let rule = match (&cfg.kind, &gumbel_noise) {
-            (SearchKind::Gumbel(g), Some(noise)) => Rule::Gumbel { cfg: *g, noise, considered: &considered },
-            _ => Rule::Puct,
-        };
-
-        let mut stats = vec![MinMaxStats::default(); b_len];
-        let mut parents = vec![0usize; b_len];
-        let mut actions = vec![0i64; b_len];
-        for sim in 0..n_sims {
-            for b in 0..b_len {
-                let (p, a) = simulate(&tree, b, cfg, &rule, &stats[b]);
-                parents[b] = p;
-                actions[b] = a as i64;
-            }
-            let rows: Vec<i64> = (0..b_len).map(|b| (b * n_len + parents[b]) as i64).collect();
-            let z_parent = tree.read_latents(&rows);
-            let act = Tensor::from_slice(&actions).to_device(device);
-            let (reward, z_child) = model.recurrent(&z_parent, &act);
-            assert_eq!(z_child.size(), [b_len as i64, latent], "MCTS: recurrent must return latents [B, latent]");
-            let (prior, value) = model.prior_and_value(&z_child);
-            let continuation = model.continuation(&z_child).map(|c| to_f64(&c, b_len, "continuation"));
-            let reward = to_f64(&reward, b_len, "reward");
-            let prior = to_f64(&prior, b_len * a_len, "prior");
-            let value = to_f64(&value, b_len, "value");
-
-            let new = sim + 1;
-            let new_rows: Vec<i64> = (0..b_len).map(|b| (b * n_len + new) as i64).collect();
-            tree.write_latents(&new_rows, &z_child);
-            for b in 0..b_len {
-                let edge = Some((parents[b], actions[b] as usize));
-                tree.expand(b, new, edge, reward[b], &prior[b * a_len..(b + 1) * a_len], value[b]);
-                if let Some(c) = &continuation {
-                    let i = tree.idx(b, new);
-                    tree.edge_discount[i] = cfg.discount * c[b].clamp(0.0, 1.0);
-                }
-                let st = &mut stats[b];
-                tree.backup(b, new, |q| st.update(q));
-            }
-            tree.len = new + 1;
-        }
-
-        finish(tree, &cfg.kind, root_prior, gumbel_noise)
+        let latents = Tensor::zeros([(b_len * n_len) as i64, latent], (root_z.kind(), root_z.device()));
+        let ex = TensorExpander { model, root_z, latents, b_len, a_len, latent };
+        let gumbel = gumbel.map(|t| to_f64(t, b_len * a_len, "fixed Gumbel noise"));
+        run(ex, b_len, a_len, cfg, rng, gumbel)
     })
 }
 
+/// [`search`] over the frozen copy of a world model ([`FrozenModel`]), on the CPU: `root_z`
+/// is `[B, latent]` row-major, `gumbel` `[B, A]`. The same search, without libtorch's
+/// per-op cost on small batches; the output's latents are a CPU `Float` tensor.
+pub fn search_frozen(
+    model: &FrozenModel,
+    root_z: &[f32],
+    cfg: &SearchConfig,
+    rng: Option<&mut dyn RngCore>,
+    gumbel: Option<&[f64]>,
+) -> SearchOutput {
+    cfg.validate();
+    let d = model.latent_dim;
+    assert!(d > 0 && !root_z.is_empty() && root_z.len().is_multiple_of(d), "MCTS: root_z must be [B, {d}], got {} floats", root_z.len());
+    let (b_len, a_len) = (root_z.len() / d, model.num_actions);
+    if let Some(g) = gumbel {
+        assert_eq!(g.len(), b_len * a_len, "MCTS: fixed Gumbel noise must be [B, A]");
+    }
+    let n_len = cfg.num_simulations + 1;
+    let ex = FrozenExpander { model, root_z, latents: vec![0.0; b_len * n_len * d] };
+    run(ex, b_len, a_len, cfg, rng, gumbel.map(<[f64]>::to_vec))
+}
+
+/// The search loop over any [`Expander`].
+pub(super) fn run<E: Expander>(
+    mut ex: E,
+    b_len: usize,
+    a_len: usize,
+    cfg: &SearchConfig,
+    mut rng: Option<&mut dyn RngCore>,
+    gumbel: Option<Vec<f64>>,
+) -> SearchOutput {
+    let n_sims = cfg.num_simulations;
+    let n_len = n_sims + 1;
+    let mut tree = Tree::new(b_len, n_len, a_len, cfg.discount);
+
+    // The roots: priors (with noise), values and latents.
+    let root_rows: Vec<usize> = (0..b_len).map(|b| b * n_len).collect();
+    let (mut root_prior, value) = ex.roots(&root_rows);
+    if let (SearchKind::Puct, Some(rng)) = (&cfg.kind, rng.as_deref_mut()) {
+        let f = cfg.dirichlet_fraction;
+        if f > 0.0 {
+            for row in root_prior.chunks_mut(a_len) {
+                let noise = dirichlet_noise(rng, cfg.dirichlet_alpha, a_len);
+                row.iter_mut().zip(&noise).for_each(|(p, e)| *p = (1.0 - f) * *p + f * e);
+            }
+        }
+    }
+    for b in 0..b_len {
+        tree.expand(b, ROOT, None, 0.0, &root_prior[b * a_len..(b + 1) * a_len], value[b]);
+    }
+    tree.len = 1;
+
+    // Gumbel's root noise and its sequential-halving schedule.
+    let (gumbel_noise, considered) = match &cfg.kind {
+        SearchKind::Puct => (None, Vec::new()),
+        SearchKind::Gumbel(g) => {
+            let noise = match (gumbel, rng) {
+                (Some(t), _) => t,
+                (None, Some(rng)) => {
+                    let d = Gumbel::new(0.0, 1.0).expect("standard Gumbel");
+                    (0..b_len * a_len).map(|_| g.gumbel_scale * d.sample(rng)).collect()
+                }
+                (None, None) => vec![0.0; b_len * a_len],
+            };
+            (Some(noise), considered_visit_sequence(a_len.min(g.max_considered), n_sims))
+        }
+    };
+    let rule = match (&cfg.kind, &gumbel_noise) {
+        (SearchKind::Gumbel(g), Some(noise)) => Rule::Gumbel { cfg: *g, noise, considered: &considered },
+        _ => Rule::Puct,
+    };
+
+    let mut stats = vec![MinMaxStats::default(); b_len];
+    let mut parents = vec![0usize; b_len];
+    let mut actions = vec![0usize; b_len];
+    let mut parent_rows = vec![0usize; b_len];
+    let mut child_rows = vec![0usize; b_len];
+    for sim in 0..n_sims {
+        let new = sim + 1;
+        for b in 0..b_len {
+            let (p, a) = simulate(&tree, b, cfg, &rule, &stats[b]);
+            parents[b] = p;
+            actions[b] = a;
+            parent_rows[b] = b * n_len + p;
+            child_rows[b] = b * n_len + new;
+        }
+        let e = ex.expand(&parent_rows, &actions, &child_rows);
+        for b in 0..b_len {
+            tree.expand(b, new, Some((parents[b], actions[b])), e.reward[b], &e.prior[b * a_len..(b + 1) * a_len], e.value[b]);
+            if let Some(c) = &e.continuation {
+                let i = tree.idx(b, new);
+                tree.edge_discount[i] = cfg.discount * c[b].clamp(0.0, 1.0);
+            }
+            let st = &mut stats[b];
+            tree.backup(b, new, |q| st.update(q));
+        }
+        tree.len = new + 1;
+    }
+
+    finish(tree, &cfg.kind, root_prior, gumbel_noise, ex.into_latents())
+}
+
 /// The outputs of a finished tree.
-fn finish(tree: Tree, kind: &SearchKind, root_prior: Vec<f64>, gumbel: Option<Vec<f64>>) -> SearchOutput {
+fn finish(tree: Tree, kind: &SearchKind, root_prior: Vec<f64>, gumbel: Option<Vec<f64>>, latents: Tensor) -> SearchOutput {
     let (b_len, a_len) = (tree.num_roots, tree.num_actions);
     let mut visit_counts = Vec::with_capacity(b_len * a_len);
     let mut search_policy = Vec::with_capacity(b_len * a_len);
@@ -252,6 +386,7 @@ fn finish(tree: Tree, kind: &SearchKind, root_prior: Vec<f64>, gumbel: Option<Ve
         gumbel,
         gumbel_action,
         tree,
+        latents,
     }
 }
 

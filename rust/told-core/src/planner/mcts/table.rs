@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use tch::{Kind, Tensor};
 
-use super::search::search;
+use super::search::{Expander, Expansion, SearchOutput, run, search};
 use super::{SearchConfig, SearchKind};
 use crate::planner::DiscreteLatentModel;
 
@@ -167,6 +167,69 @@ impl DiscreteLatentModel for TableModel {
     }
 }
 
+/// The table model without tensors: a node's "latent" is its state id.
+struct TableExpander<'a> {
+    model: &'a TableModel,
+    roots: &'a [usize],
+    /// `[B * N]`: the state of every node row.
+    states: Vec<usize>,
+}
+
+impl Expander for TableExpander<'_> {
+    fn roots(&mut self, rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+        let a = self.model.num_actions;
+        let mut prior = Vec::with_capacity(rows.len() * a);
+        let mut value = Vec::with_capacity(rows.len());
+        for (&r, &s) in rows.iter().zip(self.roots) {
+            self.states[r] = s;
+            prior.extend_from_slice(&self.model.prior[s * a..(s + 1) * a]);
+            value.push(self.model.value[s]);
+        }
+        (prior, value)
+    }
+
+    fn expand(&mut self, parents: &[usize], actions: &[usize], children: &[usize]) -> Expansion {
+        let (m, a) = (self.model, self.model.num_actions);
+        let b = parents.len();
+        let (mut reward, mut prior, mut value) = (Vec::with_capacity(b), Vec::with_capacity(b * a), Vec::with_capacity(b));
+        let mut continuation = m.continuation.as_ref().map(|_| Vec::with_capacity(b));
+        for ((&p, &act), &c) in parents.iter().zip(actions).zip(children) {
+            let edge = self.states[p] * a + act;
+            let s = m.next[edge] as usize;
+            self.states[c] = s;
+            reward.push(m.reward[edge]);
+            prior.extend_from_slice(&m.prior[s * a..(s + 1) * a]);
+            value.push(m.value[s]);
+            if let (Some(out), Some(table)) = (continuation.as_mut(), m.continuation.as_ref()) {
+                out.push(table[s]);
+            }
+        }
+        Expansion { reward, prior, value, continuation }
+    }
+
+    fn into_latents(self) -> Tensor {
+        let s: Vec<i64> = self.states.iter().map(|&s| s as i64).collect();
+        self.model.latents(&s)
+    }
+}
+
+/// [`search`] over a table model without tensors (states as ids, the tables read in place):
+/// the same search, and the tree operations' own cost (`bench_tree_ops`). `states`: the B
+/// roots' states; `gumbel`: fixed Gumbel noise `[B, A]`.
+pub fn search_table(
+    model: &TableModel,
+    states: &[usize],
+    cfg: &SearchConfig,
+    rng: Option<&mut dyn rand::RngCore>,
+    gumbel: Option<&[f64]>,
+) -> SearchOutput {
+    cfg.validate();
+    assert!(states.iter().all(|&s| s < model.num_states), "TableModel: root states out of range");
+    let n_len = cfg.num_simulations + 1;
+    let ex = TableExpander { model, roots: states, states: vec![0; states.len() * n_len] };
+    run(ex, states.len(), model.num_actions, cfg, rng, gumbel.map(<[f64]>::to_vec))
+}
+
 /// Throughput of one configuration of [`bench_tree_ops`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct TreeOpsBench {
@@ -183,6 +246,9 @@ pub struct TreeOpsBench {
     /// Root-simulations per second of everything but the model calls: selection, backup,
     /// latent gathers and writes, copies to the CPU.
     pub tree_sims_per_sec: f64,
+    /// Root-simulations per second of the same searches without tensors
+    /// ([`search_table`]): selection, expansion and backup, and reading the tables.
+    pub tree_only_sims_per_sec: f64,
 }
 
 /// Times `searches` pUCT searches (after one warm-up) of `num_roots` roots with
@@ -208,6 +274,13 @@ pub fn bench_tree_ops(
     let total = t0.elapsed();
     let model_dt = model.model_time() - m0;
     let sims = (searches * num_roots * num_simulations) as f64;
+    let states: Vec<usize> = roots.iter().map(|&s| s as usize).collect();
+    let _ = search_table(&model, &states, &cfg, None, None);
+    let t1 = Instant::now();
+    for _ in 0..searches {
+        let _ = search_table(&model, &states, &cfg, None, None);
+    }
+    let tree_only = sims / t1.elapsed().as_secs_f64();
     TreeOpsBench {
         num_roots,
         num_simulations,
@@ -217,5 +290,6 @@ pub fn bench_tree_ops(
         model: model_dt,
         sims_per_sec: sims / total.as_secs_f64(),
         tree_sims_per_sec: sims / (total.saturating_sub(model_dt)).as_secs_f64().max(1e-12),
+        tree_only_sims_per_sec: tree_only,
     }
 }

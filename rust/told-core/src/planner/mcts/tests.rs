@@ -161,7 +161,7 @@ fn dirichlet_noise_changes_only_the_root_prior() {
     let z = model.latents(&[1, 2]);
     let cfg = puct(20, 0.9, QNorm::MinMax);
     let state_of = |out: &SearchOutput, b: usize, n: usize| -> usize {
-        let row = out.tree.latents.get((b * out.tree.num_nodes + n) as i64);
+        let row = out.latents.get((b * out.tree.num_nodes + n) as i64);
         row.argmax(0, false).int64_value(&[]) as usize
     };
     let plain = search(&model, &z, &cfg, None, None);
@@ -313,5 +313,33 @@ fn bench_tree_ops_prints_throughput() {
             r.total.as_secs_f64() * 1e3 / r.searches as f64,
             r.model.as_secs_f64() * 1e3 / r.searches as f64
         );
+    }
+}
+
+#[test]
+fn the_tensor_free_table_search_is_the_same_search() {
+    // Random tables with continuations, several roots, both searches, with and without noise.
+    let cont: Vec<f64> = (0..12).map(|s| if s % 5 == 0 { 0.0 } else { 1.0 - 0.02 * s as f64 }).collect();
+    let model = TableModel::random(12, 3, 9).with_continuation(cont);
+    let states = [0usize, 4, 7, 11];
+    let z = model.latents(&states.map(|s| s as i64));
+    let noise = Tensor::randn([4, 3], (Kind::Double, tch::Device::Cpu));
+    let noise_v = Vec::<f64>::try_from(noise.view([-1])).unwrap();
+    for cfg in [puct(30, 0.95, QNorm::MinMax), puct(30, 0.95, QNorm::ParentAndSiblings), gumbel_cfg(30, 2)] {
+        let gumbel = matches!(cfg.kind, SearchKind::Gumbel(_));
+        let t = search(&model, &z, &cfg, None, gumbel.then_some(&noise));
+        let v = search_table(&model, &states, &cfg, None, gumbel.then_some(noise_v.as_slice()));
+        assert_eq!(t.tree.visits, v.tree.visits, "{cfg:?}");
+        assert_eq!(t.tree.children, v.tree.children);
+        assert_eq!(t.tree.edge_discount, v.tree.edge_discount);
+        assert_eq!(t.root_value, v.root_value);
+        assert_eq!(t.action_weights, v.action_weights);
+        assert!(t.latents.equal(&v.latents), "the node latents (one-hot states)");
+        // With an RNG: Dirichlet (pUCT) or Gumbel noise drawn alike from the same seed.
+        let a = search(&model, &z, &cfg, Some(&mut ChaCha8Rng::seed_from_u64(4)), None);
+        let b = search_table(&model, &states, &cfg, Some(&mut ChaCha8Rng::seed_from_u64(4)), None);
+        assert_eq!(a.visit_counts, b.visit_counts);
+        assert_eq!(a.root_prior, b.root_prior);
+        assert!(t.tree.edge_discount.iter().any(|&d| d == 0.0), "a terminal edge was expanded");
     }
 }

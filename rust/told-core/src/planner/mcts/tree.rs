@@ -3,16 +3,14 @@
 //! `B` roots, each with a capacity of `N = num_simulations + 1` nodes and `A` actions. Node 0 of
 //! every root is its root; the node first expanded by simulation `i` (0-based) has id `i + 1`
 //! in every root, so all roots fill their arrays in step. Per-node arrays are `[B, N]` and
-//! per-edge arrays `[B, N, A]`, row-major, in `Vec`s on the CPU; the latents live in one
-//! tensor `[B * N, latent]` on the model's device, row `b * N + node`.
+//! per-edge arrays `[B, N, A]`, row-major, in `Vec`s on the CPU. The latents are kept by the
+//! search's model side, row `b * N + node` (see [`super::search`]).
 //!
 //! Statistics follow mctx (and MuZero's pseudocode for non-root nodes): expanding a node counts
 //! as its first visit, with its own network value as its first value sample (`visits = 1`,
 //! `value_sum = value`), and every simulation through a node adds one visit and one return
 //! sample. The root is expanded before the first simulation, so it also starts at one visit
 //! with its network value (MuZero's pseudocode starts the root at 0 visits).
-
-use tch::{Device, Kind, Tensor};
 
 /// The id of every root's root node.
 pub const ROOT: usize = 0;
@@ -55,23 +53,11 @@ pub struct Tree {
     pub prior: Vec<f64>,
     /// `[B, N, A]`: the child's id per action, [`UNVISITED`] for edges not expanded.
     pub children: Vec<i32>,
-    /// `[B * N, latent]`: the latent of node `n` of root `b` in row `b * N + n`, written when the
-    /// node expands (zeros before).
-    pub latents: Tensor,
 }
 
 impl Tree {
-    /// An empty batch of trees (no node in use) with latents `[B * N, latent_dim]` of
-    /// `kind` on `device`.
-    pub fn new(
-        num_roots: usize,
-        num_nodes: usize,
-        num_actions: usize,
-        discount: f64,
-        latent_dim: i64,
-        kind: Kind,
-        device: Device,
-    ) -> Self {
+    /// An empty batch of trees (no node in use).
+    pub fn new(num_roots: usize, num_nodes: usize, num_actions: usize, discount: f64) -> Self {
         let (bn, bna) = (num_roots * num_nodes, num_roots * num_nodes * num_actions);
         Tree {
             num_roots,
@@ -89,7 +75,6 @@ impl Tree {
             depth: vec![0; bn],
             prior: vec![0.0; bna],
             children: vec![UNVISITED; bna],
-            latents: Tensor::zeros([bn as i64, latent_dim], (kind, device)),
         }
     }
 
@@ -138,8 +123,8 @@ impl Tree {
     }
 
     /// Fills node `n` of root `b`: prior `[A]`, network value, the edge from `parent` (with
-    /// its action and reward), and one visit with the node's own value. Latents are written
-    /// separately (all roots at once, see [`Tree::write_latents`]).
+    /// its action and reward), and one visit with the node's own value (its latent is kept by
+    /// the search's model side).
     pub fn expand(
         &mut self,
         b: usize,
@@ -190,18 +175,5 @@ impl Tree {
             on_edge(self.q_into(b, node));
             node = p as usize;
         }
-    }
-
-    /// Writes `z` `[len(nodes), latent]` into the latent rows `nodes` (flat ids `b * N + n`).
-    pub fn write_latents(&mut self, rows: &[i64], z: &Tensor) {
-        let ids = Tensor::from_slice(rows).to_device(self.latents.device());
-        let z = z.to_kind(self.latents.kind());
-        let _ = self.latents.index_copy_(0, &ids, &z);
-    }
-
-    /// The latents of rows `rows` (flat ids `b * N + n`): `[len(rows), latent]`.
-    pub fn read_latents(&self, rows: &[i64]) -> Tensor {
-        let ids = Tensor::from_slice(rows).to_device(self.latents.device());
-        self.latents.index_select(0, &ids)
     }
 }

@@ -1,0 +1,449 @@
+//! A frozen copy of the world model's search heads in plain Rust, for the tree search on the
+//! CPU.
+//!
+//! The search calls the model twice per simulation on B rows (one row per root: 1 while
+//! collecting, the evaluation episodes' count in evaluation). At that size libtorch's cost is
+//! its per-op dispatch, not the arithmetic: about 25 ops a simulation. [`FrozenModel`] copies
+//! the dynamics, reward, policy, Q and termination networks' parameters into `Vec<f32>`s once
+//! (after each update that changed them) and runs the same layers (Linear, LayerNorm, Mish,
+//! SimNorm, the two-hot decoding) in loops the compiler vectorises, with no allocation per
+//! call beyond the outputs. The values agree with libtorch's to float rounding (a test checks
+//! 1e-4 relative); the order of the sums differs, so a search over it is the same search as
+//! over the libtorch model except where two scores tie within rounding.
+//!
+//! Inputs that are a latent joined with a one-hot action (dynamics, reward and Q) skip the
+//! one-hot's zeros: the first layer is `b + z W_z + W_a[a]`, and for Q the `z` part is shared
+//! by every action.
+
+use tch::{Kind, Tensor};
+
+use crate::layers::{Act, Mlp};
+use crate::math::Bins;
+use crate::world_model::WorldModel;
+
+/// One layer: `y = act(LN(x W + b))` (or `x W + b` for a plain output layer).
+#[derive(Clone, Debug)]
+struct Layer {
+    inp: usize,
+    out: usize,
+    /// `[in, out]`, row-major (libtorch's layout of the parameter).
+    w: Vec<f32>,
+    b: Vec<f32>,
+    /// LayerNorm's scale and shift.
+    ln: Option<(Vec<f32>, Vec<f32>)>,
+    act: Act,
+}
+
+/// A single network (or one member of an ensemble) as plain arrays.
+#[derive(Clone, Debug)]
+pub struct DenseMlp {
+    layers: Vec<Layer>,
+}
+
+fn to_vec(t: &Tensor) -> Vec<f32> {
+    let flat = t.detach().to_device(tch::Device::Cpu).to_kind(Kind::Float).contiguous().view([-1]);
+    Vec::<f32>::try_from(&flat).expect("a float tensor")
+}
+
+impl DenseMlp {
+    /// Copies `mlp`'s parameters: a single network (`member` None) or member `e` of an
+    /// ensemble.
+    pub fn from_mlp(mlp: &Mlp, member: Option<i64>) -> Self {
+        let pick = |t: &Tensor| match member {
+            Some(e) => to_vec(&t.get(e)),
+            None => to_vec(t),
+        };
+        let mut params = mlp.params().iter();
+        let layers = mlp
+            .layer_shapes()
+            .into_iter()
+            .map(|(inp, out, normed, act)| {
+                let (w, b) = (pick(params.next().expect("weight")), pick(params.next().expect("bias")));
+                let ln = normed.then(|| (pick(params.next().expect("ln weight")), pick(params.next().expect("ln bias"))));
+                let (inp, out) = (inp as usize, out as usize);
+                assert!(w.len() == inp * out && b.len() == out, "frozen layer {inp} x {out}: parameter sizes");
+                Layer { inp, out, w, b, ln, act }
+            })
+            .collect();
+        DenseMlp { layers }
+    }
+
+    /// The input width.
+    pub fn inp(&self) -> usize {
+        self.layers[0].inp
+    }
+
+    /// The output width.
+    pub fn out(&self) -> usize {
+        self.layers.last().expect("a layer").out
+    }
+
+    /// `rows` inputs `[rows, inp]` -> outputs `[rows, out]`.
+    pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let l0 = &self.layers[0];
+        assert_eq!(x.len(), rows * l0.inp, "frozen MLP: input of {} for {rows} rows of {}", x.len(), l0.inp);
+        let mut h = vec![0.0; rows * l0.out];
+        for r in 0..rows {
+            let y = &mut h[r * l0.out..(r + 1) * l0.out];
+            y.copy_from_slice(&l0.b);
+            affine_add(&x[r * l0.inp..(r + 1) * l0.inp], &l0.w, y);
+        }
+        self.finish_first_and_rest(h, rows)
+    }
+
+    /// The first layer's `b + x W` over the first `x.len()` input features only (the rest of
+    /// the input taken as zero), for rows of width `x.len() / rows`: `[rows, hidden]`.
+    fn first_partial(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let l0 = &self.layers[0];
+        let k = x.len() / rows;
+        assert!(k <= l0.inp && x.len() == rows * k, "frozen MLP: partial input");
+        let mut h = vec![0.0; rows * l0.out];
+        for r in 0..rows {
+            let y = &mut h[r * l0.out..(r + 1) * l0.out];
+            y.copy_from_slice(&l0.b);
+            affine_add(&x[r * k..(r + 1) * k], &l0.w[..k * l0.out], y);
+        }
+        h
+    }
+
+    /// Adds the first layer's weight row `i` (a one-hot input feature) to `y` `[hidden]`.
+    fn add_first_row(&self, i: usize, y: &mut [f32]) {
+        let l0 = &self.layers[0];
+        for (y, w) in y.iter_mut().zip(&l0.w[i * l0.out..(i + 1) * l0.out]) {
+            *y += w;
+        }
+    }
+
+    /// The rest of the network from the first layer's affine output `h` `[rows, hidden]`.
+    fn finish_first_and_rest(&self, mut h: Vec<f32>, rows: usize) -> Vec<f32> {
+        for (k, l) in self.layers.iter().enumerate() {
+            if k > 0 {
+                let mut y = vec![0.0; rows * l.out];
+                for r in 0..rows {
+                    let yr = &mut y[r * l.out..(r + 1) * l.out];
+                    yr.copy_from_slice(&l.b);
+                    affine_add(&h[r * l.inp..(r + 1) * l.inp], &l.w, yr);
+                }
+                h = y;
+            }
+            for row in h.chunks_mut(l.out) {
+                if let Some((g, beta)) = &l.ln {
+                    layer_norm(row, g, beta);
+                }
+                match l.act {
+                    Act::Mish => {
+                        let x = row.to_vec();
+                        crate::kernels::mish_slice(&x, row);
+                    }
+                    Act::SimNorm(group) => simnorm(row, group as usize),
+                    Act::Identity => {}
+                }
+            }
+        }
+        h
+    }
+}
+
+/// `y += x W` for one row: `W` `[len(x), len(y)]` row-major, as a sum of scaled rows of `W`
+/// taken four at a time (loops over `y` the compiler vectorises; FMA where the CPU has it).
+fn affine_add(x: &[f32], w: &[f32], y: &mut [f32]) {
+    assert_eq!(w.len(), x.len() * y.len(), "frozen layer: weight of {} for {} x {}", w.len(), x.len(), y.len());
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the CPU has the features the variant is compiled for (checked at run time).
+    #[allow(unsafe_code)]
+    if crate::kernels::has_avx2_fma() {
+        return unsafe { affine_add_avx2(x, w, y) };
+    }
+    affine_add_loop::<false>(x, w, y)
+}
+
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+#[inline(always)]
+fn affine_add_loop<const FMA: bool>(x: &[f32], w: &[f32], y: &mut [f32]) {
+    let n = y.len();
+    let quads = x.len() / 4;
+    for q in 0..quads {
+        let (x0, x1, x2, x3) = (x[4 * q], x[4 * q + 1], x[4 * q + 2], x[4 * q + 3]);
+        let block = &w[4 * q * n..(4 * q + 4) * n];
+        let (r0, rest) = block.split_at(n);
+        let (r1, rest) = rest.split_at(n);
+        let (r2, r3) = rest.split_at(n);
+        for ((((y, &a), &b), &c), &d) in y.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            *y = madd::<FMA>(x3, d, madd::<FMA>(x2, c, madd::<FMA>(x1, b, madd::<FMA>(x0, a, *y))));
+        }
+    }
+    for i in 4 * quads..x.len() {
+        let xi = x[i];
+        for (y, &a) in y.iter_mut().zip(&w[i * n..(i + 1) * n]) {
+            *y = madd::<FMA>(xi, a, *y);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn affine_add_avx2(x: &[f32], w: &[f32], y: &mut [f32]) {
+    affine_add_loop::<true>(x, w, y)
+}
+
+/// libtorch's `layer_norm` over one row (biased variance, eps 1e-5), then `g * x + beta`.
+fn layer_norm(row: &mut [f32], g: &[f32], beta: &[f32]) {
+    let n = row.len() as f32;
+    let mean = row.iter().sum::<f32>() / n;
+    let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / n;
+    let inv = 1.0 / (var + 1e-5).sqrt();
+    for ((x, &g), &b) in row.iter_mut().zip(g).zip(beta) {
+        *x = (*x - mean) * inv * g + b;
+    }
+}
+
+/// Softmax within consecutive groups of `group` features.
+fn simnorm(row: &mut [f32], group: usize) {
+    for chunk in row.chunks_mut(group) {
+        softmax(chunk);
+    }
+}
+
+fn softmax(x: &mut [f32]) {
+    let m = x.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut s = 0.0;
+    for v in x.iter_mut() {
+        *v = (*v - m).exp();
+        s += *v;
+    }
+    for v in x.iter_mut() {
+        *v /= s;
+    }
+}
+
+/// The two-hot decoding of logits `[num_bins]`: symexp of the softmax-weighted bin centre.
+fn two_hot_inv(logits: &mut [f32], centres: &[f32]) -> f32 {
+    softmax(logits);
+    let x: f32 = logits.iter().zip(centres).map(|(p, c)| p * c).sum();
+    x.signum() * x.abs().exp_m1()
+}
+
+/// The world model's search heads, frozen: what [`crate::planner::DiscreteLatentModel`] runs,
+/// on plain arrays (`z` `[rows, latent]` row-major, actions as indices).
+#[derive(Clone, Debug)]
+pub struct FrozenModel {
+    pub latent_dim: usize,
+    pub num_actions: usize,
+    dynamics: DenseMlp,
+    reward: DenseMlp,
+    pi: DenseMlp,
+    /// Every Q head (the ensemble's members).
+    qs: Vec<DenseMlp>,
+    termination: Option<DenseMlp>,
+    centres: Vec<f32>,
+}
+
+impl FrozenModel {
+    /// Copies the online parameters of a discrete-action `model`.
+    pub fn new(model: &WorldModel) -> Self {
+        assert!(model.discrete, "the frozen search model is for discrete actions");
+        let num_q = model.num_q();
+        let bins: Bins = model.bins;
+        let centres = Tensor::linspace(bins.vmin, bins.vmax, bins.num_bins, (Kind::Float, tch::Device::Cpu));
+        FrozenModel {
+            latent_dim: model.latent_dim as usize,
+            num_actions: model.action_dim as usize,
+            dynamics: DenseMlp::from_mlp(&model.dynamics, None),
+            reward: DenseMlp::from_mlp(&model.reward, None),
+            pi: DenseMlp::from_mlp(&model.pi, None),
+            qs: (0..num_q).map(|e| DenseMlp::from_mlp(&model.qs, Some(e))).collect(),
+            termination: model.termination.as_ref().map(|t| DenseMlp::from_mlp(t, None)),
+            centres: to_vec(&centres),
+        }
+    }
+
+    fn rows(&self, z: &[f32]) -> usize {
+        assert!(z.len().is_multiple_of(self.latent_dim), "frozen model: latents of {} floats, latent {}", z.len(), self.latent_dim);
+        z.len() / self.latent_dim
+    }
+
+    /// Runs `net` on `z ⊕ one_hot(a)` per row: `[rows, out]`.
+    fn with_action(&self, net: &DenseMlp, z: &[f32], a: &[usize]) -> Vec<f32> {
+        let rows = self.rows(z);
+        assert_eq!(a.len(), rows, "frozen model: one action per latent");
+        let mut h = net.first_partial(z, rows);
+        let hidden = h.len() / rows.max(1);
+        for (r, &ar) in a.iter().enumerate() {
+            assert!(ar < self.num_actions, "frozen model: action {ar} of {}", self.num_actions);
+            net.add_first_row(self.latent_dim + ar, &mut h[r * hidden..(r + 1) * hidden]);
+        }
+        net.finish_first_and_rest(h, rows)
+    }
+
+    /// `(R(z, a) [rows], d(z, a) [rows, latent])`.
+    pub fn recurrent(&self, z: &[f32], a: &[usize]) -> (Vec<f32>, Vec<f32>) {
+        let mut logits = self.with_action(&self.reward, z, a);
+        let nb = self.centres.len();
+        let r = logits.chunks_mut(nb).map(|l| two_hot_inv(l, &self.centres)).collect();
+        (r, self.with_action(&self.dynamics, z, a))
+    }
+
+    /// `pi(.|z)` `[rows, A]` and `V(z) = sum_a pi(a|z) Q_avg(z, a)` `[rows]`, with Q_avg the
+    /// mean of two Q heads: both of two, else two drawn as [`WorldModel::q`] draws them (a
+    /// `randperm` from libtorch's generator, one draw for all rows).
+    pub fn prior_and_value(&self, z: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let heads = if self.qs.len() == 2 {
+            [0, 1]
+        } else {
+            let idx = Vec::<i64>::try_from(Tensor::randperm(self.qs.len() as i64, (Kind::Int64, tch::Device::Cpu)).narrow(0, 0, 2)).expect("two heads");
+            [idx[0] as usize, idx[1] as usize]
+        };
+        let rows = self.rows(z);
+        let n = self.num_actions;
+        let mut probs = self.pi.forward(z, rows);
+        for row in probs.chunks_mut(n) {
+            softmax(row);
+        }
+        let nb = self.centres.len();
+        let mut q = vec![0.0f32; rows * n];
+        for &e in &heads {
+            let net = &self.qs[e];
+            let base = net.first_partial(z, rows);
+            let hidden = base.len() / rows.max(1);
+            // Rows ordered (row, action), as libtorch's q_every_action lays them out.
+            let mut h = Vec::with_capacity(rows * n * hidden);
+            for r in 0..rows {
+                for a in 0..n {
+                    let start = h.len();
+                    h.extend_from_slice(&base[r * hidden..(r + 1) * hidden]);
+                    net.add_first_row(self.latent_dim + a, &mut h[start..]);
+                }
+            }
+            let mut logits = net.finish_first_and_rest(h, rows * n);
+            for (qv, l) in q.iter_mut().zip(logits.chunks_mut(nb)) {
+                *qv += two_hot_inv(l, &self.centres);
+            }
+        }
+        let value = probs.chunks(n).zip(q.chunks(n)).map(|(p, q)| p.iter().zip(q).map(|(p, q)| p * (q / 2.0)).sum()).collect();
+        (probs, value)
+    }
+
+    /// The probability `[rows]` that the episode goes on at `z` (`None` without a termination
+    /// head).
+    pub fn continuation(&self, z: &[f32]) -> Option<Vec<f32>> {
+        let t = self.termination.as_ref()?;
+        let l = t.forward(z, self.rows(z));
+        Some(l.iter().map(|&l| 1.0 / (1.0 + l.exp())).collect())
+    }
+
+    /// The number of Q heads.
+    pub fn num_q(&self) -> usize {
+        self.qs.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::planner::DiscreteLatentModel;
+    use crate::planner::mcts::{self, GumbelConfig, SearchConfig, SearchKind};
+    use tch::Device;
+
+    /// A discrete model with every parameter drawn (so no layer is the identity or zero),
+    /// with a termination head when `episodic`.
+    fn model(num_q: i64, episodic: bool, seed: i64) -> WorldModel {
+        let mut c = Config::preset("1").unwrap();
+        c.apply(&["enc_dim=32", "mlp_dim=48", "latent_dim=16", &format!("num_q={num_q}"), &format!("episodic={episodic}")]).unwrap();
+        tch::manual_seed(seed);
+        let m = WorldModel::new(&c, 4, 3, true, Device::Cpu);
+        tch::no_grad(|| {
+            for (_, p) in m.vs.variables() {
+                let mut p = p.shallow_clone();
+                let _ = p.g_add_(&(p.randn_like() * 0.3));
+            }
+        });
+        m
+    }
+
+    fn floats(t: &Tensor) -> Vec<f32> {
+        Vec::<f32>::try_from(t.to_kind(Kind::Float).contiguous().view([-1])).unwrap()
+    }
+
+    fn assert_close(what: &str, ours: &[f32], torch: &[f32]) {
+        assert_eq!(ours.len(), torch.len(), "{what}: lengths");
+        for (i, (a, b)) in ours.iter().zip(torch).enumerate() {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{what}[{i}]: frozen {a}, libtorch {b}");
+        }
+    }
+
+    #[test]
+    fn frozen_heads_equal_the_libtorch_model() {
+        let m = model(2, true, 1);
+        let f = FrozenModel::new(&m);
+        let z = tch::no_grad(|| m.encode(&(Tensor::randn([7, 4], (Kind::Float, Device::Cpu)) * 2.0)));
+        let zf = floats(&z);
+        let a: Vec<usize> = vec![0, 1, 2, 2, 1, 0, 1];
+        let at = Tensor::from_slice(&a.iter().map(|&x| x as i64).collect::<Vec<_>>());
+        let ((r, next), (p, v), c) = tch::no_grad(|| (m.recurrent(&z, &at), m.prior_and_value(&z), m.continuation(&z).unwrap()));
+        let (fr, fnext) = f.recurrent(&zf, &a);
+        let (fp, fv) = f.prior_and_value(&zf);
+        assert_close("reward", &fr, &floats(&r));
+        assert_close("next latent", &fnext, &floats(&next));
+        assert_close("prior", &fp, &floats(&p));
+        assert_close("value", &fv, &floats(&v));
+        assert_close("continuation", &f.continuation(&zf).unwrap(), &floats(&c));
+        // Values that could fail: rewards, values and priors that differ across rows.
+        assert!(fr.iter().any(|&x| (x - fr[0]).abs() > 1e-3) && fv.iter().any(|&x| (x - fv[0]).abs() > 1e-3));
+        assert!(fp.iter().any(|&x| (x - 1.0 / 3.0).abs() > 1e-2));
+        // A model without a termination head has none frozen either.
+        assert!(FrozenModel::new(&model(2, false, 1)).continuation(&zf).is_none());
+    }
+
+    #[test]
+    fn frozen_search_is_the_libtorch_search() {
+        let m = model(2, false, 2);
+        let f = FrozenModel::new(&m);
+        let z = tch::no_grad(|| m.encode(&(Tensor::randn([5, 4], (Kind::Float, Device::Cpu)) * 2.0)));
+        let zf = floats(&z);
+        let noise = Tensor::randn([5, 3], (Kind::Double, Device::Cpu));
+        let noise_f: Vec<f64> = Vec::<f64>::try_from(noise.view([-1])).unwrap();
+        for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::default())] {
+            let cfg = SearchConfig { num_simulations: 30, discount: 0.97, kind, ..SearchConfig::default() };
+            let gumbel = matches!(kind, SearchKind::Gumbel(_));
+            let torch = mcts::search(&m, &z, &cfg, None, gumbel.then_some(&noise));
+            let ours = mcts::search_frozen(&f, &zf, &cfg, None, gumbel.then_some(noise_f.as_slice()));
+            assert_eq!(ours.visit_counts, torch.visit_counts, "{kind:?}: visit counts");
+            assert_eq!(ours.tree.parent, torch.tree.parent, "{kind:?}: tree shape");
+            assert_eq!(ours.gumbel_action, torch.gumbel_action, "{kind:?}: Gumbel's action");
+            for (a, b) in ours.root_value.iter().zip(&torch.root_value) {
+                assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{kind:?}: root value {a} vs {b}");
+            }
+            for (a, b) in ours.action_weights.iter().zip(&torch.action_weights) {
+                assert!((a - b).abs() < 1e-4, "{kind:?}: action weights {a} vs {b}");
+            }
+            assert_close("latents", &floats(&ours.latents), &floats(&torch.latents));
+            // A search that explored: more than one action visited at some root.
+            assert!(ours.visit_counts.chunks(3).any(|n| n.iter().filter(|&&x| x > 0).count() > 1));
+        }
+    }
+
+    #[test]
+    fn four_heads_draw_two_as_libtorch_does() {
+        crate::test_util::in_own_process("frozen::tests::four_heads_draw_two_as_libtorch_does", || {
+            let m = model(4, false, 3);
+            let f = FrozenModel::new(&m);
+            let z = tch::no_grad(|| m.encode(&Tensor::randn([6, 4], (Kind::Float, Device::Cpu))));
+            let zf = floats(&z);
+            let mut seen = Vec::new();
+            for s in 0..4 {
+                tch::manual_seed(100 + s);
+                let (_, v) = tch::no_grad(|| m.prior_and_value(&z));
+                tch::manual_seed(100 + s);
+                let (_, fv) = f.prior_and_value(&zf);
+                assert_close("value with 4 heads", &fv, &floats(&v));
+                seen.push(fv[0]);
+            }
+            assert!(seen.iter().any(|&x| (x - seen[0]).abs() > 1e-4), "different draws pick different heads: {seen:?}");
+        });
+    }
+}

@@ -111,6 +111,14 @@ fn tdmpc2_trains_checkpoints_and_evaluates() {
     assert_eq!(head["config"]["agent"]["mlp_dim"], 16);
     assert_eq!(head["derived"]["seed_steps"], 200);
     assert_eq!(head["derived"]["discount"], 0.975);
+    // The wall time by phase: every phase measured, and together no more than the total.
+    let t = &head["time_s"];
+    let phase = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("time_s lacks {k}: {t}"));
+    let parts: f64 = ["act", "env", "update", "eval", "checkpoint"].iter().map(|k| phase(k)).sum();
+    assert!(parts <= phase("total") + 1e-6, "phases {parts} s beyond the total: {t}");
+    // 250 steps of MPPI and 50 updates (after 200 seed steps), 2 evaluations of 2 episodes.
+    assert!(phase("act") > 0.0 && phase("update") > 0.0 && phase("eval") > 0.0 && phase("env") > 0.0, "{t}");
+    assert!(phase("eval") > phase("env"), "evaluation plans 400 steps; the env alone is cheap: {t}");
     assert!(dir.join("checkpoint/model.ot").exists() && dir.join("checkpoint/buffer.bin").exists());
     let e = told(&["eval", "--checkpoint", out, "--episodes", "2"]);
     assert!(e.status.success(), "{}", stderr(&e));

@@ -1,6 +1,7 @@
 //! The result format every run writes: one folder a run holding
 //! - `run.json`: the header (resolved config, git revision, seed, machine, start and end time,
-//!   status), rewritten atomically whenever it changes;
+//!   status; the training loop adds `time_s`, its wall time by phase), rewritten atomically
+//!   whenever it changes;
 //! - `eval.csv`: one row per evaluation, `step,reward,seed` first (TD-MPC2's published format),
 //!   then `reward_std,reward_min,reward_max,episodes,wall_s`;
 //! - `train.jsonl`: one JSON object per line of training metrics.

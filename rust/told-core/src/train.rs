@@ -48,6 +48,32 @@ pub struct LoopState {
     pub evals: u64,
 }
 
+/// Where a run's wall time goes, in seconds, by phase (written into `run.json` as `time_s`
+/// at every evaluation: since the process started the run, or resumed it).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PhaseTimes {
+    /// Choosing the training env's actions (planning or searching included).
+    pub act: f64,
+    /// Stepping and resetting the training env.
+    pub env: f64,
+    /// Storing transitions and the updates.
+    pub update: f64,
+    /// The evaluations (their episodes, actions and env steps).
+    pub eval: f64,
+    /// Writing checkpoints.
+    pub checkpoint: f64,
+    /// Everything from the loop's start.
+    pub total: f64,
+}
+
+/// Runs `f`, adding its wall time to `acc`.
+fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t0 = std::time::Instant::now();
+    let out = f();
+    *acc += t0.elapsed().as_secs_f64();
+    out
+}
+
 /// The checkpoint folder of a run.
 pub fn checkpoint_dir(run_dir: &Path) -> PathBuf {
     run_dir.join("checkpoint")
@@ -137,10 +163,13 @@ pub fn train(
     let start = std::time::Instant::now();
     let run_dir = writer.dir().to_path_buf();
     let mut rows = Vec::new();
-    let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress| -> crate::Result<()> {
+    let mut times = PhaseTimes::default();
+    let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress, times: &mut PhaseTimes| -> crate::Result<()> {
         let seeds: Vec<u64> = (0..opts.eval_episodes).map(|k| eval_seed(opts.seed, state.evals, k)).collect();
-        let returns = evaluate(agent, eval_envs, &seeds)?;
+        let returns = timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?;
         let row = EvalRow::from_returns(step, opts.seed, &returns, start.elapsed().as_secs_f64());
+        times.total = start.elapsed().as_secs_f64();
+        writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;
         writer.eval(&row)?;
         progress.last_eval = Some(row.reward);
         rows.push(row);
@@ -149,21 +178,24 @@ pub fn train(
     };
 
     if state.step == 0 && state.evals == 0 {
-        eval_at(agent, 0, &mut state, writer, progress)?;
+        eval_at(agent, 0, &mut state, writer, progress, &mut times)?;
     }
-    let mut obs = env.reset(Some(train_seed(opts.seed, state.episode)))?;
+    let mut obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
     let mut t0 = true;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
     let mut next_ckpt = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
     while state.step < opts.steps {
         let step = state.step + 1;
-        let action = agent.act(&[obs.as_slice()], &[t0], false)?.pop().expect("one action per observation");
-        let out = env.step(&action)?;
+        let action = timed(&mut times.act, || agent.act(&[obs.as_slice()], &[t0], false))?.pop().expect("one action per observation");
+        let out = timed(&mut times.env, || env.step(&action))?;
         t0 = false;
         ep_return += out.reward;
         ep_len += 1;
-        agent.observe(&Transition { obs: &obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated });
-        if let Some(mut metrics) = agent.update(step)? {
+        let update = timed(&mut times.update, || {
+            agent.observe(&Transition { obs: &obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated });
+            agent.update(step)
+        });
+        if let Some(mut metrics) = update? {
             if let Some(o) = metrics.as_object_mut() {
                 o.insert("step".into(), json!(step));
             }
@@ -180,14 +212,14 @@ pub fn train(
             obs = out.obs;
         }
         if step.is_multiple_of(opts.eval_every) || step == opts.steps {
-            eval_at(agent, step, &mut state, writer, progress)?;
+            eval_at(agent, step, &mut state, writer, progress, &mut times)?;
         }
         if episode_end {
             if step >= next_ckpt {
-                save_checkpoint(agent, &run_dir, &state)?;
+                timed(&mut times.checkpoint, || save_checkpoint(agent, &run_dir, &state))?;
                 next_ckpt = (step / opts.checkpoint_every + 1) * opts.checkpoint_every;
             }
-            obs = env.reset(Some(train_seed(opts.seed, state.episode)))?;
+            obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
             t0 = true;
         }
         progress.update(step, false);

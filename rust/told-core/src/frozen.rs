@@ -82,12 +82,8 @@ impl DenseMlp {
     pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
         let l0 = &self.layers[0];
         assert_eq!(x.len(), rows * l0.inp, "frozen MLP: input of {} for {rows} rows of {}", x.len(), l0.inp);
-        let mut h = vec![0.0; rows * l0.out];
-        for r in 0..rows {
-            let y = &mut h[r * l0.out..(r + 1) * l0.out];
-            y.copy_from_slice(&l0.b);
-            affine_add(&x[r * l0.inp..(r + 1) * l0.inp], &l0.w, y);
-        }
+        let mut h = l0.b.repeat(rows);
+        affine_rows(x, &l0.w, &mut h, rows);
         self.finish_first_and_rest(h, rows)
     }
 
@@ -97,12 +93,8 @@ impl DenseMlp {
         let l0 = &self.layers[0];
         let k = x.len() / rows;
         assert!(k <= l0.inp && x.len() == rows * k, "frozen MLP: partial input");
-        let mut h = vec![0.0; rows * l0.out];
-        for r in 0..rows {
-            let y = &mut h[r * l0.out..(r + 1) * l0.out];
-            y.copy_from_slice(&l0.b);
-            affine_add(&x[r * k..(r + 1) * k], &l0.w[..k * l0.out], y);
-        }
+        let mut h = l0.b.repeat(rows);
+        affine_rows(x, &l0.w[..k * l0.out], &mut h, rows);
         h
     }
 
@@ -118,12 +110,8 @@ impl DenseMlp {
     fn finish_first_and_rest(&self, mut h: Vec<f32>, rows: usize) -> Vec<f32> {
         for (k, l) in self.layers.iter().enumerate() {
             if k > 0 {
-                let mut y = vec![0.0; rows * l.out];
-                for r in 0..rows {
-                    let yr = &mut y[r * l.out..(r + 1) * l.out];
-                    yr.copy_from_slice(&l.b);
-                    affine_add(&h[r * l.inp..(r + 1) * l.inp], &l.w, yr);
-                }
+                let mut y = l.b.repeat(rows);
+                affine_rows(&h, &l.w, &mut y, rows);
                 h = y;
             }
             for row in h.chunks_mut(l.out) {
@@ -144,17 +132,24 @@ impl DenseMlp {
     }
 }
 
-/// `y += x W` for one row: `W` `[len(x), len(y)]` row-major, as a sum of scaled rows of `W`
-/// taken four at a time (loops over `y` the compiler vectorises; FMA where the CPU has it).
-fn affine_add(x: &[f32], w: &[f32], y: &mut [f32]) {
-    assert_eq!(w.len(), x.len() * y.len(), "frozen layer: weight of {} for {} x {}", w.len(), x.len(), y.len());
+/// `y_r += x_r W` for `rows` rows (`x` `[rows, k]`, `y` `[rows, n]`, `W` `[k, n]`, row-major),
+/// two rows a pass over `W`: sums of scaled rows of `W` taken four at a time, in loops over
+/// `y` the compiler vectorises (FMA where the CPU has it).
+fn affine_rows(x: &[f32], w: &[f32], y: &mut [f32], rows: usize) {
+    if rows == 0 {
+        return;
+    }
+    let (k, n) = (x.len() / rows, y.len() / rows);
+    assert!(x.len() == rows * k && y.len() == rows * n && w.len() == k * n, "frozen layer: {rows} rows, x {}, W {}, y {}", x.len(), w.len(), y.len());
     #[cfg(target_arch = "x86_64")]
     // SAFETY: the CPU has the features the variant is compiled for (checked at run time).
     #[allow(unsafe_code)]
-    if crate::kernels::has_avx2_fma() {
-        return unsafe { affine_add_avx2(x, w, y) };
+    match crate::kernels::simd_width() {
+        512 => return unsafe { affine_rows_avx512(x, w, y, k, n) },
+        256 => return unsafe { affine_rows_avx2(x, w, y, k, n) },
+        _ => {}
     }
-    affine_add_loop::<false>(x, w, y)
+    affine_rows_loop::<false>(x, w, y, k, n)
 }
 
 #[inline(always)]
@@ -163,31 +158,61 @@ fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
 }
 
 #[inline(always)]
-fn affine_add_loop<const FMA: bool>(x: &[f32], w: &[f32], y: &mut [f32]) {
-    let n = y.len();
-    let quads = x.len() / 4;
-    for q in 0..quads {
-        let (x0, x1, x2, x3) = (x[4 * q], x[4 * q + 1], x[4 * q + 2], x[4 * q + 3]);
-        let block = &w[4 * q * n..(4 * q + 4) * n];
-        let (r0, rest) = block.split_at(n);
-        let (r1, rest) = rest.split_at(n);
-        let (r2, r3) = rest.split_at(n);
-        for ((((y, &a), &b), &c), &d) in y.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
-            *y = madd::<FMA>(x3, d, madd::<FMA>(x2, c, madd::<FMA>(x1, b, madd::<FMA>(x0, a, *y))));
+fn affine_rows_loop<const FMA: bool>(x: &[f32], w: &[f32], y: &mut [f32], k: usize, n: usize) {
+    let mut xs = x.chunks_exact(2 * k);
+    let mut ys = y.chunks_exact_mut(2 * n);
+    for (x2, y2) in (&mut xs).zip(&mut ys) {
+        let (xa, xb) = x2.split_at(k);
+        let (ya, yb) = y2.split_at_mut(n);
+        for q in 0..k / 4 {
+            let (a, b) = (&xa[4 * q..4 * q + 4], &xb[4 * q..4 * q + 4]);
+            let block = &w[4 * q * n..(4 * q + 4) * n];
+            let (r0, rest) = block.split_at(n);
+            let (r1, rest) = rest.split_at(n);
+            let (r2, r3) = rest.split_at(n);
+            for (((((ya, yb), &w0), &w1), &w2), &w3) in ya.iter_mut().zip(yb.iter_mut()).zip(r0).zip(r1).zip(r2).zip(r3) {
+                *ya = madd::<FMA>(a[3], w3, madd::<FMA>(a[2], w2, madd::<FMA>(a[1], w1, madd::<FMA>(a[0], w0, *ya))));
+                *yb = madd::<FMA>(b[3], w3, madd::<FMA>(b[2], w2, madd::<FMA>(b[1], w1, madd::<FMA>(b[0], w0, *yb))));
+            }
+        }
+        for i in 4 * (k / 4)..k {
+            for ((ya, yb), &wv) in ya.iter_mut().zip(yb.iter_mut()).zip(&w[i * n..(i + 1) * n]) {
+                *ya = madd::<FMA>(xa[i], wv, *ya);
+                *yb = madd::<FMA>(xb[i], wv, *yb);
+            }
         }
     }
-    for i in 4 * quads..x.len() {
-        let xi = x[i];
-        for (y, &a) in y.iter_mut().zip(&w[i * n..(i + 1) * n]) {
-            *y = madd::<FMA>(xi, a, *y);
+    // An odd last row alone.
+    let (x1, y1) = (xs.remainder(), ys.into_remainder());
+    if !x1.is_empty() {
+        for q in 0..k / 4 {
+            let a = &x1[4 * q..4 * q + 4];
+            let block = &w[4 * q * n..(4 * q + 4) * n];
+            let (r0, rest) = block.split_at(n);
+            let (r1, rest) = rest.split_at(n);
+            let (r2, r3) = rest.split_at(n);
+            for ((((y, &w0), &w1), &w2), &w3) in y1.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+                *y = madd::<FMA>(a[3], w3, madd::<FMA>(a[2], w2, madd::<FMA>(a[1], w1, madd::<FMA>(a[0], w0, *y))));
+            }
+        }
+        for i in 4 * (k / 4)..k {
+            for (y, &wv) in y1.iter_mut().zip(&w[i * n..(i + 1) * n]) {
+                *y = madd::<FMA>(x1[i], wv, *y);
+            }
         }
     }
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+fn affine_rows_avx512(x: &[f32], w: &[f32], y: &mut [f32], k: usize, n: usize) {
+    affine_rows_loop::<true>(x, w, y, k, n)
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn affine_add_avx2(x: &[f32], w: &[f32], y: &mut [f32]) {
-    affine_add_loop::<true>(x, w, y)
+fn affine_rows_avx2(x: &[f32], w: &[f32], y: &mut [f32], k: usize, n: usize) {
+    affine_rows_loop::<true>(x, w, y, k, n)
 }
 
 /// libtorch's `layer_norm` over one row (biased variance, eps 1e-5), then `g * x + beta`.

@@ -100,11 +100,15 @@ fn simd() -> Simd {
     })
 }
 
-/// Whether the CPU has AVX2 and FMA (the widest units other kernels, e.g.
-/// [`crate::frozen`]'s, are compiled for).
+/// The widest vector units of this CPU, for other kernels (e.g. [`crate::frozen`]'s) that
+/// compile loops for each: 512 (AVX-512F and FMA), 256 (AVX2 and FMA) or 0 (baseline).
 #[cfg(target_arch = "x86_64")]
-pub fn has_avx2_fma() -> bool {
-    matches!(simd(), Simd::Avx512 | Simd::Avx2)
+pub fn simd_width() -> u32 {
+    match simd() {
+        Simd::Avx512 => 512,
+        Simd::Avx2 => 256,
+        Simd::Baseline => 0,
+    }
 }
 
 /// The same loop compiled for AVX-512 and for AVX2 (+ FMA), picked at run time.

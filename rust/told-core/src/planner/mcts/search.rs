@@ -101,8 +101,9 @@ fn simulate(tree: &Tree, b: usize, cfg: &SearchConfig, rule: &Rule<'_>, stats: &
 }
 
 /// The model side of a search: where the nodes' latents live (row `b * N + node`) and the
-/// batched model calls on them. Two: libtorch tensors ([`search`]) and the frozen plain-Rust
-/// copy of the world model ([`search_frozen`]).
+/// batched model calls on them. Three: libtorch tensors ([`search`]), the frozen plain-Rust
+/// copy of the world model ([`search_frozen`]), and a table model read in place
+/// ([`super::table::search_table`]).
 pub(super) trait Expander {
     /// The roots' priors `[B, A]` and values `[B]`; stores the root latents in rows `rows`.
     fn roots(&mut self, rows: &[usize]) -> (Vec<f64>, Vec<f64>);

@@ -3,7 +3,8 @@
 //!   status; the training loop adds `time_s`, its wall time by phase), rewritten atomically
 //!   whenever it changes;
 //! - `eval.csv`: one row per evaluation, `step,reward,seed` first (TD-MPC2's published format),
-//!   then `reward_std,reward_min,reward_max,episodes,wall_s`;
+//!   then `reward_std,reward_min,reward_max,episodes,wall_s` (`wall_s`: seconds of training
+//!   wall time at the row, going on across resumes from the last row kept);
 //! - `train.jsonl`: one JSON object per line of training metrics.
 //!
 //! Rows are flushed as they are written, so a crash loses nothing already reported, and

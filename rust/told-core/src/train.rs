@@ -162,12 +162,18 @@ pub fn train(
     assert_eq!(eval_envs.len(), opts.eval_episodes, "one eval env per eval episode");
     let start = std::time::Instant::now();
     let run_dir = writer.dir().to_path_buf();
+    // A resumed run's wall clock (eval.csv's wall_s) goes on from its last evaluation kept.
+    let wall_before = if state.step > 0 {
+        read_eval_csv(&run_dir.join("eval.csv")).ok().and_then(|rows| rows.last().map(|r| r.wall_s)).unwrap_or(0.0)
+    } else {
+        0.0
+    };
     let mut rows = Vec::new();
     let mut times = PhaseTimes::default();
     let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress, times: &mut PhaseTimes| -> crate::Result<()> {
         let seeds: Vec<u64> = (0..opts.eval_episodes).map(|k| eval_seed(opts.seed, state.evals, k)).collect();
         let returns = timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?;
-        let row = EvalRow::from_returns(step, opts.seed, &returns, start.elapsed().as_secs_f64());
+        let row = EvalRow::from_returns(step, opts.seed, &returns, wall_before + start.elapsed().as_secs_f64());
         times.total = start.elapsed().as_secs_f64();
         writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;
         writer.eval(&row)?;

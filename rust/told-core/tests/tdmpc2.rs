@@ -66,6 +66,9 @@ fn resume_reproduces_an_uninterrupted_run() {
     let (ra, rb) = (rows_without_wall_time(&a), rows_without_wall_time(&b));
     assert_eq!(ra.len(), 4, "{ra:?}");
     assert_eq!(ra, rb);
+    // The wall clock goes on across the resume (the resumed rows start from the last kept).
+    let wall: Vec<f64> = read_eval_csv(&b.join("eval.csv")).unwrap().iter().map(|r| r.wall_s).collect();
+    assert!(wall.windows(2).all(|w| w[1] >= w[0]), "wall_s went back at the resume: {wall:?}");
     let train_a = std::fs::read_to_string(a.join("train.jsonl")).unwrap();
     let train_b = std::fs::read_to_string(b.join("train.jsonl")).unwrap();
     assert!(train_a.contains("value_loss"), "updates were logged");

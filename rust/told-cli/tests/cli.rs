@@ -79,6 +79,23 @@ fn train_random_writes_the_result_format() {
     let eps: Vec<serde_json::Value> = train.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(eps.len(), 2);
     assert!(eps.iter().all(|e| e["episode_length"] == 200 && e["terminated"] == false));
+    // The revision is the build's, wherever the binary runs (here from outside any checkout).
+    let elsewhere = tmp("train-cwd");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_told"))
+        .args(["train", "--algo", "random", "--env", "CartPole-v1", "--steps", "20", "--eval-every", "20", "--eval-episodes", "1", "--out", "run", "--quiet"])
+        .current_dir(&elsewhere)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let there: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(elsewhere.join("run/run.json")).unwrap()).unwrap();
+    let head_rev = Command::new("git").args(["rev-parse", "HEAD"]).current_dir(env!("CARGO_MANIFEST_DIR")).output().ok().filter(|o| o.status.success());
+    if let Some(h) = head_rev {
+        let want = String::from_utf8_lossy(&h.stdout).trim().to_string();
+        let got = there["git_revision"].as_str().unwrap();
+        assert!(got.starts_with(&want), "run.json names {got}, the build is {want}");
+    }
+    std::fs::remove_dir_all(&elsewhere).unwrap();
     // A second run into the same folder is refused, naming --resume.
     let again = told(&["train", "--algo", "random", "--env", "Pendulum-v1", "--steps", "10", "--out", out, "--quiet"]);
     assert!(!again.status.success());

@@ -260,9 +260,19 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
     Ok(rows)
 }
 
+/// The git revision the running binary was built from (with `-dirty` when its tree had
+/// uncommitted changes), or, for a build outside a git checkout, the current directory's
+/// revision, or "unknown".
+pub fn git_revision() -> String {
+    match option_env!("TOLD_BUILD_REVISION") {
+        Some(rev) if rev != "unknown" && !rev.is_empty() => rev.to_string(),
+        _ => cwd_git_revision(),
+    }
+}
+
 /// The git revision of the current directory's repository (with `-dirty` when it has
 /// uncommitted changes), or "unknown".
-pub fn git_revision() -> String {
+pub fn cwd_git_revision() -> String {
     let run = |args: &[&str]| {
         std::process::Command::new("git")
             .args(args)

@@ -253,7 +253,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("48", "TD-MPC2 model size 48 (enc 1792, mlp 1792, latent 768, 5 Q, 4 encoder layers)"),
     ("317", "TD-MPC2 model size 317 (enc 4096, mlp 4096, latent 1376, 8 Q, 5 encoder layers)"),
     ("cpu", "sized for one CPU core: enc 128, mlp 256, latent 64, 2 Q, batch 64; MPPI 128 samples, 16 elites, 8 policy trajectories, 4 iterations (README: measurements)"),
-    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: Gumbel search, discount 0.997, 250 seed steps, tau 0.1, 5-step TD targets, batch 256 at 0.25 updates per env step, visit temperature 0.25 throughout"),
+    ("zero", "the cpu preset with the settings measured for TOLD-ZERO on CartPole: Gumbel search with value scale 0.02, discount 0.997, 250 seed steps, tau 0.1, 5-step TD targets, batch 256 at 0.25 updates per env step, visit temperature 0.25 throughout"),
 ];
 
 impl Config {
@@ -297,6 +297,12 @@ impl Config {
                 // over 30k steps. On CartPole-v0 it learns later than pUCT at 0.975 did (README).
                 c.search = "gumbel".into();
                 c.discount = Some(0.997);
+                // mctx's value scale 0.1 adds (50 + max N) * 0.1 = 6.2 to the logit of the action
+                // the search values higher (two actions: min-max scaled Q values are 0 and 1), so
+                // the prior's target is 99.8% one action and collection greedy. At 0.02 (a 78/22
+                // target) all five CartPole-v0 seeds held 195 from 750-1,500 env steps over 30k
+                // (0.1: one seed by 1,500); on CartPole-v1 as many seeds held as at 0.1 (README).
+                c.gumbel_value_scale = 0.02;
             }
             _ => {
                 let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();

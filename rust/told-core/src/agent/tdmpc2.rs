@@ -576,12 +576,12 @@ mod tests {
         // Building the agent draws its parameters from libtorch's global RNG.
         crate::test_util::in_own_process("agent::tdmpc2::tests::the_search_takes_its_settings_from_the_config", || {
             let mut c = Config::preset("zero").unwrap();
-            c.apply(&["enc_dim=16", "mlp_dim=16", "latent_dim=8", "gumbel_value_scale=0.02", "max_considered_actions=3", "simulations=7"]).unwrap();
+            c.apply(&["enc_dim=16", "mlp_dim=16", "latent_dim=8", "gumbel_value_scale=0.05", "max_considered_actions=3", "simulations=7"]).unwrap();
             let agent = TdMpc2::new_discrete(AgentKind::ToldZero, c, 4, 2, 200, 0, Device::Cpu).unwrap();
             let s = agent.search_config();
             assert_eq!((s.num_simulations, s.discount), (7, 0.997));
             match s.kind {
-                SearchKind::Gumbel(g) => assert_eq!((g.value_scale, g.max_considered), (0.02, 3)),
+                SearchKind::Gumbel(g) => assert_eq!((g.value_scale, g.max_considered), (0.05, 3)),
                 k => panic!("the zero preset searches with Gumbel, got {k:?}"),
             }
         });

@@ -301,7 +301,8 @@ impl Config {
                 // the search values higher (two actions: min-max scaled Q values are 0 and 1), so
                 // the prior's target is 99.8% one action and collection greedy. At 0.02 (a 78/22
                 // target) all five CartPole-v0 seeds held 195 from 750-1,500 env steps over 30k
-                // (0.1: one seed by 1,500); on CartPole-v1 as many seeds held as at 0.1 (README).
+                // (0.1: one seed by 1,500); on CartPole-v1 four seeds met the bar, as at 0.1, and
+                // four held 475 by 5,000 steps (0.1: two) (results/told_zero_cartpole_v*/README.md).
                 c.gumbel_value_scale = 0.02;
             }
             _ => {

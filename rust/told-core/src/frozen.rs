@@ -68,16 +68,6 @@ impl DenseMlp {
         DenseMlp { layers }
     }
 
-    /// The input width.
-    pub fn inp(&self) -> usize {
-        self.layers[0].inp
-    }
-
-    /// The output width.
-    pub fn out(&self) -> usize {
-        self.layers.last().expect("a layer").out
-    }
-
     /// `rows` inputs `[rows, inp]` -> outputs `[rows, out]`.
     pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
         let l0 = &self.layers[0];
@@ -185,20 +175,27 @@ fn affine_rows_loop<const FMA: bool>(x: &[f32], w: &[f32], y: &mut [f32], k: usi
     // An odd last row alone.
     let (x1, y1) = (xs.remainder(), ys.into_remainder());
     if !x1.is_empty() {
-        for q in 0..k / 4 {
-            let a = &x1[4 * q..4 * q + 4];
-            let block = &w[4 * q * n..(4 * q + 4) * n];
-            let (r0, rest) = block.split_at(n);
-            let (r1, rest) = rest.split_at(n);
-            let (r2, r3) = rest.split_at(n);
-            for ((((y, &w0), &w1), &w2), &w3) in y1.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
-                *y = madd::<FMA>(a[3], w3, madd::<FMA>(a[2], w2, madd::<FMA>(a[1], w1, madd::<FMA>(a[0], w0, *y))));
-            }
+        one_row_loop::<FMA>(x1, w, y1);
+    }
+}
+
+/// `y += x W` for one row: the scaled rows of `W` four at a time.
+#[inline(always)]
+fn one_row_loop<const FMA: bool>(x: &[f32], w: &[f32], y: &mut [f32]) {
+    let n = y.len();
+    for q in 0..x.len() / 4 {
+        let a = &x[4 * q..4 * q + 4];
+        let block = &w[4 * q * n..(4 * q + 4) * n];
+        let (r0, rest) = block.split_at(n);
+        let (r1, rest) = rest.split_at(n);
+        let (r2, r3) = rest.split_at(n);
+        for ((((y, &w0), &w1), &w2), &w3) in y.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            *y = madd::<FMA>(a[3], w3, madd::<FMA>(a[2], w2, madd::<FMA>(a[1], w1, madd::<FMA>(a[0], w0, *y))));
         }
-        for i in 4 * (k / 4)..k {
-            for (y, &wv) in y1.iter_mut().zip(&w[i * n..(i + 1) * n]) {
-                *y = madd::<FMA>(x1[i], wv, *y);
-            }
+    }
+    for i in 4 * (x.len() / 4)..x.len() {
+        for (y, &wv) in y.iter_mut().zip(&w[i * n..(i + 1) * n]) {
+            *y = madd::<FMA>(x[i], wv, *y);
         }
     }
 }
@@ -359,11 +356,6 @@ impl FrozenModel {
         let l = t.forward(z, self.rows(z));
         Some(l.iter().map(|&l| 1.0 / (1.0 + l.exp())).collect())
     }
-
-    /// The number of Q heads.
-    pub fn num_q(&self) -> usize {
-        self.qs.len()
-    }
 }
 
 #[cfg(test)]
@@ -398,6 +390,25 @@ mod tests {
         assert_eq!(ours.len(), torch.len(), "{what}: lengths");
         for (i, (a, b)) in ours.iter().zip(torch).enumerate() {
             assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{what}[{i}]: frozen {a}, libtorch {b}");
+        }
+    }
+
+    #[test]
+    fn affine_rows_is_the_matrix_product_for_any_sizes() {
+        // Inner sizes not a multiple of 4 and odd row counts take the remainder loops.
+        for (rows, k, n) in [(1, 7, 5), (2, 9, 3), (3, 4, 8), (4, 13, 17), (5, 2, 1)] {
+            let x: Vec<f32> = (0..rows * k).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.3).collect();
+            let w: Vec<f32> = (0..k * n).map(|i| ((i * 5 % 13) as f32 - 6.0) * 0.2).collect();
+            let b: Vec<f32> = (0..n).map(|j| j as f32 * 0.1 - 0.2).collect();
+            let mut y = b.repeat(rows);
+            affine_rows(&x, &w, &mut y, rows);
+            for r in 0..rows {
+                for j in 0..n {
+                    let want: f32 = b[j] + (0..k).map(|i| x[r * k + i] * w[i * n + j]).sum::<f32>();
+                    let got = y[r * n + j];
+                    assert!((got - want).abs() < 1e-5 * (1.0 + want.abs()), "{rows}x{k}x{n} at ({r}, {j}): {got} vs {want}");
+                }
+            }
         }
     }
 

@@ -373,8 +373,11 @@ mod tests {
         c.apply(&["enc_dim=32", "mlp_dim=48", "latent_dim=16", &format!("num_q={num_q}"), &format!("episodic={episodic}")]).unwrap();
         tch::manual_seed(seed);
         let m = WorldModel::new(&c, 4, 3, true, Device::Cpu);
+        // In name order: `variables()` is a hash map, whose order changes from process to process.
+        let mut vars: Vec<_> = m.vs.variables().into_iter().collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
         tch::no_grad(|| {
-            for (_, p) in m.vs.variables() {
+            for (_, p) in vars {
                 let mut p = p.shallow_clone();
                 let _ = p.g_add_(&(p.randn_like() * 0.3));
             }
@@ -414,53 +417,61 @@ mod tests {
 
     #[test]
     fn frozen_heads_equal_the_libtorch_model() {
-        let m = model(2, true, 1);
-        let f = FrozenModel::new(&m);
-        let z = tch::no_grad(|| m.encode(&(Tensor::randn([7, 4], (Kind::Float, Device::Cpu)) * 2.0)));
-        let zf = floats(&z);
-        let a: Vec<usize> = vec![0, 1, 2, 2, 1, 0, 1];
-        let at = Tensor::from_slice(&a.iter().map(|&x| x as i64).collect::<Vec<_>>());
-        let ((r, next), (p, v), c) = tch::no_grad(|| (m.recurrent(&z, &at), m.prior_and_value(&z), m.continuation(&z).unwrap()));
-        let (fr, fnext) = f.recurrent(&zf, &a);
-        let (fp, fv) = f.prior_and_value(&zf);
-        assert_close("reward", &fr, &floats(&r));
-        assert_close("next latent", &fnext, &floats(&next));
-        assert_close("prior", &fp, &floats(&p));
-        assert_close("value", &fv, &floats(&v));
-        assert_close("continuation", &f.continuation(&zf).unwrap(), &floats(&c));
-        // Values that could fail: rewards, values and priors that differ across rows.
-        assert!(fr.iter().any(|&x| (x - fr[0]).abs() > 1e-3) && fv.iter().any(|&x| (x - fv[0]).abs() > 1e-3));
-        assert!(fp.iter().any(|&x| (x - 1.0 / 3.0).abs() > 1e-2));
-        // A model without a termination head has none frozen either.
-        assert!(FrozenModel::new(&model(2, false, 1)).continuation(&zf).is_none());
+        // The model's weights and the latents come from libtorch's global RNG: its own process, so that
+        // tests running beside it cannot move the draws (and the checks that they explore).
+        crate::test_util::in_own_process("frozen::tests::frozen_heads_equal_the_libtorch_model", || {
+            let m = model(2, true, 1);
+            let f = FrozenModel::new(&m);
+            let z = tch::no_grad(|| m.encode(&(Tensor::randn([7, 4], (Kind::Float, Device::Cpu)) * 2.0)));
+            let zf = floats(&z);
+            let a: Vec<usize> = vec![0, 1, 2, 2, 1, 0, 1];
+            let at = Tensor::from_slice(&a.iter().map(|&x| x as i64).collect::<Vec<_>>());
+            let ((r, next), (p, v), c) = tch::no_grad(|| (m.recurrent(&z, &at), m.prior_and_value(&z), m.continuation(&z).unwrap()));
+            let (fr, fnext) = f.recurrent(&zf, &a);
+            let (fp, fv) = f.prior_and_value(&zf);
+            assert_close("reward", &fr, &floats(&r));
+            assert_close("next latent", &fnext, &floats(&next));
+            assert_close("prior", &fp, &floats(&p));
+            assert_close("value", &fv, &floats(&v));
+            assert_close("continuation", &f.continuation(&zf).unwrap(), &floats(&c));
+            // Values that could fail: rewards, values and priors that differ across rows.
+            assert!(fr.iter().any(|&x| (x - fr[0]).abs() > 1e-3) && fv.iter().any(|&x| (x - fv[0]).abs() > 1e-3));
+            assert!(fp.iter().any(|&x| (x - 1.0 / 3.0).abs() > 1e-2));
+            // A model without a termination head has none frozen either.
+            assert!(FrozenModel::new(&model(2, false, 1)).continuation(&zf).is_none());
+        });
     }
 
     #[test]
     fn frozen_search_is_the_libtorch_search() {
-        let m = model(2, false, 2);
-        let f = FrozenModel::new(&m);
-        let z = tch::no_grad(|| m.encode(&(Tensor::randn([5, 4], (Kind::Float, Device::Cpu)) * 2.0)));
-        let zf = floats(&z);
-        let noise = Tensor::randn([5, 3], (Kind::Double, Device::Cpu));
-        let noise_f: Vec<f64> = Vec::<f64>::try_from(noise.view([-1])).unwrap();
-        for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::default())] {
-            let cfg = SearchConfig { num_simulations: 30, discount: 0.97, kind, ..SearchConfig::default() };
-            let gumbel = matches!(kind, SearchKind::Gumbel(_));
-            let torch = mcts::search(&m, &z, &cfg, None, gumbel.then_some(&noise));
-            let ours = mcts::search_frozen(&f, &zf, &cfg, None, gumbel.then_some(noise_f.as_slice()));
-            assert_eq!(ours.visit_counts, torch.visit_counts, "{kind:?}: visit counts");
-            assert_eq!(ours.tree.parent, torch.tree.parent, "{kind:?}: tree shape");
-            assert_eq!(ours.gumbel_action, torch.gumbel_action, "{kind:?}: Gumbel's action");
-            for (a, b) in ours.root_value.iter().zip(&torch.root_value) {
-                assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{kind:?}: root value {a} vs {b}");
+        // The model's weights and the latents come from libtorch's global RNG: its own process, so that
+        // tests running beside it cannot move the draws (and the checks that they explore).
+        crate::test_util::in_own_process("frozen::tests::frozen_search_is_the_libtorch_search", || {
+            let m = model(2, false, 2);
+            let f = FrozenModel::new(&m);
+            let z = tch::no_grad(|| m.encode(&(Tensor::randn([5, 4], (Kind::Float, Device::Cpu)) * 2.0)));
+            let zf = floats(&z);
+            let noise = Tensor::randn([5, 3], (Kind::Double, Device::Cpu));
+            let noise_f: Vec<f64> = Vec::<f64>::try_from(noise.view([-1])).unwrap();
+            for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::default())] {
+                let cfg = SearchConfig { num_simulations: 30, discount: 0.97, kind, ..SearchConfig::default() };
+                let gumbel = matches!(kind, SearchKind::Gumbel(_));
+                let torch = mcts::search(&m, &z, &cfg, None, gumbel.then_some(&noise));
+                let ours = mcts::search_frozen(&f, &zf, &cfg, None, gumbel.then_some(noise_f.as_slice()));
+                assert_eq!(ours.visit_counts, torch.visit_counts, "{kind:?}: visit counts");
+                assert_eq!(ours.tree.parent, torch.tree.parent, "{kind:?}: tree shape");
+                assert_eq!(ours.gumbel_action, torch.gumbel_action, "{kind:?}: Gumbel's action");
+                for (a, b) in ours.root_value.iter().zip(&torch.root_value) {
+                    assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{kind:?}: root value {a} vs {b}");
+                }
+                for (a, b) in ours.action_weights.iter().zip(&torch.action_weights) {
+                    assert!((a - b).abs() < 1e-4, "{kind:?}: action weights {a} vs {b}");
+                }
+                assert_close("latents", &floats(&ours.latents), &floats(&torch.latents));
+                // A search that explored: more than one action visited at some root.
+                assert!(ours.visit_counts.chunks(3).any(|n| n.iter().filter(|&&x| x > 0).count() > 1), "{kind:?}: {:?}", ours.visit_counts);
             }
-            for (a, b) in ours.action_weights.iter().zip(&torch.action_weights) {
-                assert!((a - b).abs() < 1e-4, "{kind:?}: action weights {a} vs {b}");
-            }
-            assert_close("latents", &floats(&ours.latents), &floats(&torch.latents));
-            // A search that explored: more than one action visited at some root.
-            assert!(ours.visit_counts.chunks(3).any(|n| n.iter().filter(|&&x| x > 0).count() > 1));
-        }
+        });
     }
 
     #[test]

@@ -12,12 +12,43 @@ pub struct Progress {
     last_draw: Option<Instant>,
     tty: bool,
     quiet: bool,
+    /// Where the steps-per-second count starts: the loop's first step (a resumed run's
+    /// steps before it took no time in this process) and when it was reached.
+    rate_from: Option<(u64, Instant)>,
     pub last_eval: Option<f64>,
 }
 
+/// Below this many seconds of counted steps the rate and the ETA are not shown (`-`) until the
+/// last line: the first steps' rate (the seed phase, no updates yet) says little about the rest.
+const MIN_RATE_SECS: f64 = 5.0;
+
 impl Progress {
     pub fn new(label: impl Into<String>, total: u64, quiet: bool) -> Self {
-        Progress { label: label.into(), total, start: Instant::now(), last_draw: None, tty: std::io::stderr().is_terminal(), quiet, last_eval: None }
+        Progress { label: label.into(), total, start: Instant::now(), last_draw: None, tty: std::io::stderr().is_terminal(), quiet, rate_from: None, last_eval: None }
+    }
+
+    /// Starts the steps-per-second count at `done` env steps (0, or where a resumed run goes on).
+    pub fn begin(&mut self, done: u64) {
+        self.rate_from = Some((done, Instant::now()));
+    }
+
+    /// The progress line at `done` steps, `elapsed` s after the start, with `counted` steps done
+    /// in `counted_secs` s since [`Progress::begin`].
+    fn line(&self, done: u64, elapsed: f64, counted: u64, counted_secs: f64) -> String {
+        // The last line (all steps done) always has its rate.
+        let (rate, eta) = if counted > 0 && counted_secs > 0.0 && (counted_secs >= MIN_RATE_SECS || done >= self.total) {
+            let rate = counted as f64 / counted_secs;
+            (format!("{rate:.0}"), format!("{:.0}s", self.total.saturating_sub(done) as f64 / rate))
+        } else {
+            ("-".to_string(), "-".to_string())
+        };
+        let eval = self.last_eval.map_or("-".to_string(), |r| format!("{r:.1}"));
+        format!(
+            "[{}] {done}/{} env steps ({:.0}%)  {rate} steps/s  eval {eval}  elapsed {elapsed:.0}s  eta {eta}",
+            self.label,
+            self.total,
+            100.0 * done as f64 / self.total.max(1) as f64
+        )
     }
 
     /// Reports that `done` env steps are complete; draws when due (or when `force`).
@@ -30,16 +61,8 @@ impl Progress {
             return;
         }
         self.last_draw = Some(Instant::now());
-        let secs = self.start.elapsed().as_secs_f64();
-        let rate = done as f64 / secs.max(1e-9);
-        let eta = if rate > 0.0 { (self.total.saturating_sub(done)) as f64 / rate } else { f64::NAN };
-        let eval = self.last_eval.map_or("-".to_string(), |r| format!("{r:.1}"));
-        let line = format!(
-            "[{}] {done}/{} env steps ({:.0}%)  {rate:.0} steps/s  eval {eval}  elapsed {secs:.0}s  eta {eta:.0}s",
-            self.label,
-            self.total,
-            100.0 * done as f64 / self.total.max(1) as f64
-        );
+        let (from, at) = *self.rate_from.get_or_insert((0, self.start));
+        let line = self.line(done, self.start.elapsed().as_secs_f64(), done.saturating_sub(from), at.elapsed().as_secs_f64());
         let mut err = std::io::stderr();
         if self.tty {
             let _ = write!(err, "\r\x1b[2K{line}");
@@ -55,5 +78,25 @@ impl Progress {
         if self.tty && !self.quiet {
             eprintln!();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rate_counts_only_this_process_steps_and_waits_for_a_few_seconds() {
+        let mut p = Progress::new("run", 2000, true);
+        p.last_eval = Some(12.34);
+        // Resumed at 1,000 steps: 100 more in 10 s is 10 steps/s, 900 to go is 90 s.
+        let line = p.line(1100, 12.0, 100, 10.0);
+        assert_eq!(line, "[run] 1100/2000 env steps (55%)  10 steps/s  eval 12.3  elapsed 12s  eta 90s");
+        // Too early to tell: neither a rate nor an ETA.
+        let early = p.line(1001, 1.0, 1, 0.5);
+        assert!(early.contains("  - steps/s") && early.ends_with("eta -"), "{early}");
+        assert!(Progress::new("run", 10, true).line(0, 9.0, 0, 9.0).ends_with("eta -"));
+        // The last line has its rate however short the run.
+        assert!(p.line(2000, 3.0, 100, 2.0).contains("  50 steps/s") && p.line(2000, 3.0, 100, 2.0).ends_with("eta 0s"));
     }
 }

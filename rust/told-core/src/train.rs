@@ -162,12 +162,13 @@ pub fn train(
     assert_eq!(eval_envs.len(), opts.eval_episodes, "one eval env per eval episode");
     let start = std::time::Instant::now();
     let run_dir = writer.dir().to_path_buf();
-    // A resumed run's wall clock (eval.csv's wall_s) goes on from its last evaluation kept.
-    let wall_before = if state.step > 0 {
-        read_eval_csv(&run_dir.join("eval.csv")).ok().and_then(|rows| rows.last().map(|r| r.wall_s)).unwrap_or(0.0)
-    } else {
-        0.0
-    };
+    // A resumed run's wall clock (eval.csv's wall_s) goes on from its last evaluation kept, and
+    // its progress line shows that evaluation's return until the next one.
+    let last_kept = if state.step > 0 { read_eval_csv(&run_dir.join("eval.csv")).ok().and_then(|rows| rows.last().cloned()) } else { None };
+    let wall_before = last_kept.as_ref().map_or(0.0, |r| r.wall_s);
+    if let Some(r) = &last_kept {
+        progress.last_eval = Some(r.reward);
+    }
     let mut rows = Vec::new();
     let mut times = PhaseTimes::default();
     let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress, times: &mut PhaseTimes| -> crate::Result<()> {
@@ -190,6 +191,7 @@ pub fn train(
     let mut t0 = true;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
     let mut next_ckpt = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
+    progress.begin(state.step);
     while state.step < opts.steps {
         let step = state.step + 1;
         let action = timed(&mut times.act, || agent.act(&[obs.as_slice()], &[t0], false))?.pop().expect("one action per observation");

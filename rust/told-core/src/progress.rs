@@ -12,9 +12,9 @@ pub struct Progress {
     last_draw: Option<Instant>,
     tty: bool,
     quiet: bool,
-    /// Where the steps-per-second count starts: the loop's first step (a resumed run's
-    /// steps before it took no time in this process) and when it was reached.
-    rate_from: Option<(u64, Instant)>,
+    /// Where the steps-per-second count starts: step 0 at construction, or the loop's first
+    /// step from [`Progress::begin`] (a resumed run's steps before it took no time here).
+    rate_from: (u64, Instant),
     pub last_eval: Option<f64>,
 }
 
@@ -24,12 +24,13 @@ const MIN_RATE_SECS: f64 = 5.0;
 
 impl Progress {
     pub fn new(label: impl Into<String>, total: u64, quiet: bool) -> Self {
-        Progress { label: label.into(), total, start: Instant::now(), last_draw: None, tty: std::io::stderr().is_terminal(), quiet, rate_from: None, last_eval: None }
+        let start = Instant::now();
+        Progress { label: label.into(), total, start, last_draw: None, tty: std::io::stderr().is_terminal(), quiet, rate_from: (0, start), last_eval: None }
     }
 
     /// Starts the steps-per-second count at `done` env steps (0, or where a resumed run goes on).
     pub fn begin(&mut self, done: u64) {
-        self.rate_from = Some((done, Instant::now()));
+        self.rate_from = (done, Instant::now());
     }
 
     /// The progress line at `done` steps, `elapsed` s after the start, with `counted` steps done
@@ -61,7 +62,7 @@ impl Progress {
             return;
         }
         self.last_draw = Some(Instant::now());
-        let (from, at) = *self.rate_from.get_or_insert((0, self.start));
+        let (from, at) = self.rate_from;
         let line = self.line(done, self.start.elapsed().as_secs_f64(), done.saturating_sub(from), at.elapsed().as_secs_f64());
         let mut err = std::io::stderr();
         if self.tty {

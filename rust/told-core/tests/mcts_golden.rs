@@ -17,6 +17,8 @@
 //! Python (`$TOLD_VENV`, else `$VIRTUAL_ENV`, else `python3`); without Python, jax or mctx these
 //! tests fail, naming `scripts/bootstrap.sh`.
 
+mod common;
+use common::{assert_close, floats, ints};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use tch::Tensor;
@@ -107,38 +109,6 @@ fn cases() -> Vec<Case> {
     ]
 }
 
-fn ints(v: &Value, key: &str) -> Vec<i64> {
-    v[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("oracle answer lacks {key}"))
-        .iter()
-        .map(|x| x.as_i64().unwrap())
-        .collect()
-}
-
-fn floats(v: &Value, key: &str) -> Vec<f64> {
-    v[key]
-        .as_array()
-        .unwrap_or_else(|| panic!("oracle answer lacks {key}"))
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
-fn assert_close(label: &str, what: &str, ours: &[f64], theirs: &[f64]) -> f64 {
-    assert_eq!(ours.len(), theirs.len(), "{label}: {what}: lengths");
-    let mut worst = 0.0f64;
-    for (i, (&o, &t)) in ours.iter().zip(theirs).enumerate() {
-        let err = (o - t).abs();
-        assert!(
-            err <= 1e-9 * (1.0 + t.abs()),
-            "{label}: {what}[{i}]: ours {o}, mctx {t}\nours {ours:?}\nmctx {theirs:?}"
-        );
-        worst = worst.max(err);
-    }
-    worst
-}
-
 /// Compares one Rust search with mctx's answer, node by node; returns the worst value error.
 fn compare(case: &Case, out: &SearchOutput, ans: &Value) -> f64 {
     let label = case.label;
@@ -152,11 +122,11 @@ fn compare(case: &Case, out: &SearchOutput, ans: &Value) -> f64 {
     assert_eq!(i32s(&t.children), ints(ans, "children_index"), "{label}: children");
     let values: Vec<f64> =
         (0..t.num_roots).flat_map(|b| (0..t.num_nodes).map(move |n| (b, n))).map(|(b, n)| t.value(b, n)).collect();
-    let mut worst = assert_close(label, "node values", &values, &floats(ans, "node_values"));
-    worst = worst.max(assert_close(label, "raw values", &t.raw_value, &floats(ans, "raw_values")));
-    worst = worst.max(assert_close(label, "root value", &out.root_value, &floats(ans, "root_value")));
-    worst = worst.max(assert_close(label, "search policy", &out.search_policy, &floats(ans, "visit_probs")));
-    worst = worst.max(assert_close(label, "action weights", &out.action_weights, &floats(ans, "action_weights")));
+    let mut worst = assert_close(label, "node values", "mctx", &values, &floats(ans, "node_values"));
+    worst = worst.max(assert_close(label, "raw values", "mctx", &t.raw_value, &floats(ans, "raw_values")));
+    worst = worst.max(assert_close(label, "root value", "mctx", &out.root_value, &floats(ans, "root_value")));
+    worst = worst.max(assert_close(label, "search policy", "mctx", &out.search_policy, &floats(ans, "visit_probs")));
+    worst = worst.max(assert_close(label, "action weights", "mctx", &out.action_weights, &floats(ans, "action_weights")));
     if case.gumbel.is_some() {
         assert_eq!(out.gumbel_action.clone().expect("Gumbel action"), ints(ans, "action"), "{label}: Gumbel's action");
     }

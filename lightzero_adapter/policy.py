@@ -78,6 +78,11 @@ class ToldPolicy(Policy):
         episode_length=200,
         # (str) libtorch device of the agent: cpu | cuda | cuda:N
         device="cpu",
+        # (int | None) the run's length in env steps, for the keys resolved from it
+        # (visit_temperature_steps=0: told-zero's visit temperature anneals over the whole run)
+        total_steps=None,
+        # (str) the env's id, named in errors about its data (a NaN observation or reward)
+        env_id="",
         # (int) libtorch threads (told runs one per run)
         threads=1,
         model=dict(observation_shape=3, action_space_size=1, continuous_action_space=True),
@@ -110,6 +115,7 @@ class ToldPolicy(Policy):
         self._agent = _native.NativeAgent(
             algo, obs_dim, int(m.action_space_size), int(cfg.episode_length), int(cfg.seed),
             preset=str(cfg.preset), overrides=[str(o) for o in cfg.get("overrides", [])], device=str(cfg.device),
+            total_steps=None if cfg.get("total_steps") is None else int(cfg.total_steps), env_id=str(cfg.get("env_id", "")),
         )
         self._obs_dim = obs_dim
         self._discrete = ALGOS[algo]

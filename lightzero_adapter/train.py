@@ -117,6 +117,10 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
     # directory, so that they land in the run folder wherever it is
     main.exp_name = os.path.relpath(out / "ding")
     main.policy.seed = int(seed)
+    if main.policy.get("total_steps") is None:
+        main.policy.total_steps = proto["max_env_step"]
+    if not main.policy.get("env_id"):
+        main.policy.env_id = str(main.env.get("env_id", create.env.get("type", "")))
     main.env.collector_env_num = 1  # told's order of work: one env, one step per collect
     main.env.evaluator_env_num = proto["eval_episodes"]
     main.env.n_evaluator_episode = proto["eval_episodes"]

@@ -104,7 +104,7 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
         for t in 0..400 {
             let next: Vec<f32> = (0..obs_dim).map(|_| rand::Rng::random::<f32>(&mut rng)).collect();
             let a = Action::Continuous(vec![rand::Rng::random::<f32>(&mut rng) * 2.0 - 1.0]);
-            agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &next, terminated: false, truncated: t % 200 == 199 });
+            agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &next, terminated: false, truncated: t % 200 == 199 })?;
             obs = next;
         }
         let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<f64> {

@@ -190,7 +190,7 @@ impl Job {
         // the old behaviour: the run had the default. Bookkeeping keys are not compared.
         let Some(have) = c["agent"].as_object() else { return Err("its config has no agent table".into()) };
         let mut default = Config::default();
-        derive(&mut default, self.steps);
+        default.resolve_run(self.steps);
         let default = serde_json::to_value(default).map_err(|e| e.to_string())?;
         for (k, w) in want.as_object().into_iter().flatten() {
             if IGNORED_KEYS.contains(&k.as_str()) {
@@ -220,16 +220,8 @@ pub fn run_config(preset: &str, eval_every: Option<u64>, eval_episodes: Option<u
         cfg.set(&format!("eval_episodes={n}"))?;
     }
     cfg.apply(set)?;
-    derive(&mut cfg, steps);
+    cfg.resolve_run(steps);
     Ok(cfg)
-}
-
-/// The config values derived from the run's length.
-fn derive(cfg: &mut Config, steps: u64) {
-    if cfg.visit_temperature_steps == 0 {
-        // The visit temperature anneals over the whole run unless told otherwise.
-        cfg.visit_temperature_steps = steps;
-    }
 }
 
 /// Config keys that do not change what a run learns: a run that differs only in these is reused.

@@ -116,6 +116,10 @@ pub struct Config {
     /// Evaluation acts with the first step of MPPI's final weighted mean; false (TD-MPC2's
     /// code) draws one elite by weight, without exploration noise.
     pub mppi_eval_mean: bool,
+    /// Episodic tasks: MPPI weights a trajectory's later rewards and terminal value by the
+    /// product of the termination head's continuation probabilities. False (TD-MPC2's rule):
+    /// a trajectory ends at the first latent whose P(terminated) exceeds 0.5.
+    pub mppi_soft_termination: bool,
 
     // ---- evaluation and bookkeeping ----
     /// Evaluate every this many env steps.
@@ -220,6 +224,7 @@ impl Default for Config {
             max_std: 2.0,
             temperature: 0.5,
             mppi_eval_mean: false,
+            mppi_soft_termination: false,
             eval_every: 1000,
             eval_episodes: 10,
             checkpoint_every: 5000,
@@ -403,6 +408,16 @@ impl Config {
         }
         *self = next;
         Ok(())
+    }
+
+    /// Resolves the keys that depend on the run's length (`steps` env steps): a
+    /// `visit_temperature_steps` of 0 becomes `steps` (the temperature anneals over the whole
+    /// run). `told train`, `told sweep` and the Python agent (`total_steps=`) call it; an agent
+    /// built from an unresolved config whose temperature would anneal refuses to start.
+    pub fn resolve_run(&mut self, steps: u64) {
+        if self.visit_temperature_steps == 0 {
+            self.visit_temperature_steps = steps;
+        }
     }
 
     /// Checks every key's range; the error names the key and its valid range.

@@ -67,7 +67,9 @@ pub fn dropout(x: &Tensor, p: f64, train: bool) -> Tensor {
         return x.shallow_clone();
     }
     if p > SPARSE_DROPOUT_MAX_P {
-        return x.dropout(p, true);
+        let mask = x.ones_like().dropout(p, true);
+        crate::draws::note("dropout", &mask);
+        return x * mask;
     }
     let n = x.numel() as f64;
     // Enough gaps for all but ~1e-15 of draws at once.
@@ -75,6 +77,7 @@ pub fn dropout(x: &Tensor, p: f64, train: bool) -> Tensor {
     let idx = dropped_positions(x.numel() as i64, p, k, x.device());
     let mask = Tensor::full(x.size(), 1.0 / (1.0 - p), (x.kind(), x.device()));
     let _ = mask.view([-1]).index_fill_(0, &idx, 0.0);
+    crate::draws::note("dropout", &mask);
     x * mask
 }
 

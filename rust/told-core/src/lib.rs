@@ -3,6 +3,7 @@
 pub mod agent;
 pub mod buffer;
 pub mod config;
+pub mod draws;
 mod error;
 pub mod eval;
 pub mod frozen;

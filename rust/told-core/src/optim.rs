@@ -85,6 +85,11 @@ impl Adam {
         });
     }
 
+    /// The parameters, in the order of [`Adam::state`]'s moments.
+    pub fn params(&self) -> &[Tensor] {
+        &self.params
+    }
+
     /// The moments, for checkpoints: (first moments, second moments).
     pub fn state(&self) -> (&[Tensor], &[Tensor]) {
         (&self.m, &self.v)

@@ -200,7 +200,9 @@ pub fn train(
         ep_return += out.reward;
         ep_len += 1;
         let update = timed(&mut times.update, || {
-            agent.observe(&Transition { obs: &obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated });
+            agent
+                .observe(&Transition { obs: &obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated })
+                .map_err(|e| e.in_env(env.id()))?;
             agent.update(step)
         });
         if let Some(mut metrics) = update? {

@@ -8,6 +8,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::config::Config;
+use crate::draws;
 use crate::layers::{Act, Mlp, copied, detached, numel, polyak};
 use crate::math::{self, Bins};
 
@@ -40,6 +41,12 @@ pub struct PiOut {
     pub log_pi: Tensor,
     /// The entropy estimate `[..., 1]`: -log_pi (continuous), -sum pi log pi (discrete).
     pub entropy: Tensor,
+    /// The entropy term of the policy objective `[..., 1]`. Continuous: TD-MPC2's
+    /// `scaled_entropy = -log_pi * (A * log_g) / (log_pi + 1e-8)` (`WorldModel.pi`), with
+    /// `log_g` the Gaussian log-density before the tanh squash: in value and, up to the 1e-8,
+    /// in gradient `-A * log_g`, so it has no term in the squash correction. Discrete: the
+    /// entropy itself (SPEC §3).
+    pub scaled_entropy: Tensor,
     /// Discrete only: pi(.|z), `[..., A]`.
     pub probs: Option<Tensor>,
 }
@@ -152,16 +159,20 @@ impl WorldModel {
             let action = draw.one_hot(self.action_dim).to_kind(Kind::Float);
             let mean = out.argmax(-1, false).one_hot(self.action_dim).to_kind(Kind::Float);
             let entropy = -(&probs * &log_probs).sum_dim_intlist(-1, true, Kind::Float);
-            PiOut { mean, action, log_pi: log_probs, entropy, probs: Some(probs) }
+            PiOut { mean, action, log_pi: log_probs, scaled_entropy: entropy.shallow_clone(), entropy, probs: Some(probs) }
         } else {
             let chunks = out.chunk(2, -1);
             let (mu, log_std) = (&chunks[0], math::log_std(&chunks[1], self.log_std_min, self.log_std_dif));
-            let eps = mu.randn_like();
-            let log_pi = math::gaussian_logprob(&eps, &log_std);
+            let eps = draws::randn_like("pi", mu);
+            let log_g = math::gaussian_logprob(&eps, &log_std);
+            let scaled_log_g = &log_g * self.action_dim as f64;
             let sample = mu + &eps * log_std.exp();
-            let (mean, action, log_pi) = math::squash(mu, &sample, &log_pi);
+            let (mean, action, log_pi) = math::squash(mu, &sample, &log_g);
+            // As TD-MPC2 writes it (the ratio is not detached there either).
+            let entropy_scale = scaled_log_g / (&log_pi + 1e-8);
             let entropy = -&log_pi;
-            PiOut { mean, action, log_pi, entropy, probs: None }
+            let scaled_entropy = &entropy * entropy_scale;
+            PiOut { mean, action, log_pi, entropy, scaled_entropy, probs: None }
         }
     }
 
@@ -191,9 +202,12 @@ impl WorldModel {
         };
         // With two heads both are chosen, and min and mean do not depend on their order.
         let two: Vec<Tensor> = if self.num_q == 2 {
+            if draws::recording() {
+                draws::note("q_heads", &Tensor::from_slice(&[0i64, 1]));
+            }
             source
         } else {
-            let idx = Tensor::randperm(self.num_q, (Kind::Int64, z.device())).narrow(0, 0, 2);
+            let idx = draws::choose("q_heads", self.num_q, 2, z.device());
             source.iter().map(|p| p.index_select(0, &idx)).collect()
         };
         let za = Tensor::cat(&[z, a], -1);

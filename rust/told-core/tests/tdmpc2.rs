@@ -100,7 +100,7 @@ fn a_nan_loss_stops_with_the_loss_named() {
     for t in 0..250u64 {
         let a = agent.act(&[&obs], &[t == 0], false).unwrap().pop().unwrap();
         let s = env.step(&a).unwrap();
-        agent.observe(&told_core::agent::Transition { obs: &obs, action: &a, reward: s.reward, next_obs: &s.obs, terminated: s.terminated, truncated: s.truncated });
+        agent.observe(&told_core::agent::Transition { obs: &obs, action: &a, reward: s.reward, next_obs: &s.obs, terminated: s.terminated, truncated: s.truncated }).unwrap();
         obs = if s.truncated { env.reset(None).unwrap() } else { s.obs };
     }
     agent.update_once().unwrap();
@@ -114,4 +114,74 @@ fn a_nan_loss_stops_with_the_loss_named() {
     });
     let err = agent.update_once().unwrap_err().to_string();
     assert!(err.contains("reward loss is NaN") && err.contains("env step 250"), "{err}");
+}
+
+/// Pendulum, except that the observation of env step `at` (counted over the env's life)
+/// has a NaN, or its reward is infinite.
+struct Poisoned {
+    inner: Box<dyn Env>,
+    steps: u64,
+    at: u64,
+    reward: bool,
+}
+
+impl Env for Poisoned {
+    fn id(&self) -> &str {
+        "Poisoned-Pendulum"
+    }
+    fn observation_space(&self) -> &told_envs::Space {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> &told_envs::Space {
+        self.inner.action_space()
+    }
+    fn max_episode_steps(&self) -> Option<usize> {
+        self.inner.max_episode_steps()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> told_envs::Result<Vec<f32>> {
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: &told_envs::Action) -> told_envs::Result<told_envs::Step> {
+        let mut s = self.inner.step(action)?;
+        self.steps += 1;
+        if self.steps == self.at {
+            if self.reward {
+                s.reward = f64::INFINITY;
+            } else {
+                s.obs[1] = f32::NAN;
+            }
+        }
+        Ok(s)
+    }
+    fn state(&self) -> told_envs::Result<Vec<f64>> {
+        self.inner.state()
+    }
+    fn set_state(&mut self, state: &[f64]) -> told_envs::Result<()> {
+        self.inner.set_state(state)
+    }
+    fn backend(&self) -> &'static str {
+        "native"
+    }
+}
+
+#[test]
+fn a_non_finite_observation_or_reward_stops_the_run_naming_env_step_and_value() {
+    let _turn = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
+    tch::set_num_threads(1);
+    for (reward, want) in [(false, "the next observation[1] at env step 37 is NaN"), (true, "the reward at env step 37 is inf")] {
+        let cfg = tiny();
+        let dir = tmp(if reward { "inf-reward" } else { "nan-obs" });
+        let mut env = Poisoned { inner: pendulum(), steps: 0, at: 37, reward };
+        let mut evals: Vec<Box<dyn Env>> = (0..cfg.eval_episodes).map(|_| pendulum()).collect();
+        let mut agent = TdMpc2::new(cfg.clone(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
+        let mut w = RunWriter::create(&dir, json!({"seed": 7}), false).unwrap();
+        let opts = TrainOptions { steps: 100, eval_every: 100, eval_episodes: cfg.eval_episodes, seed: 7, checkpoint_every: 1000 };
+        let mut p = Progress::new("test", 100, true);
+        let err = train(&mut agent, &mut env, &mut evals, &opts, LoopState::default(), &mut w, &mut p).unwrap_err();
+        assert!(matches!(err, told_core::Error::NonFiniteData { .. }), "{err:?}");
+        let msg = err.to_string();
+        assert!(msg.starts_with("Poisoned-Pendulum: ") && msg.contains(want), "{msg}");
+        // Nothing of the bad transition was stored: the buffer holds the 36 steps before it.
+        assert_eq!(agent.buffer.len(), 36, "{msg}");
+    }
 }

@@ -14,7 +14,7 @@ use told_envs::Action;
 /// errors as ValueError, the rest (libtorch, a non-finite loss) as RuntimeError.
 fn to_py(e: told_core::Error) -> PyErr {
     match e {
-        told_core::Error::Config(_) => PyValueError::new_err(e.to_string()),
+        told_core::Error::Config(_) | told_core::Error::NonFiniteData { .. } | told_core::Error::Buffer(_) => PyValueError::new_err(e.to_string()),
         _ => PyRuntimeError::new_err(e.to_string()),
     }
 }
@@ -33,6 +33,8 @@ pub struct NativeAgent {
     obs_dim: usize,
     n_actions: usize,
     discrete: bool,
+    /// The environment's id, for errors about its data ("" until told).
+    env_id: String,
 }
 
 impl NativeAgent {
@@ -83,13 +85,17 @@ impl NativeAgent {
 
 #[pymethods]
 impl NativeAgent {
-    /// `NativeAgent(algo, obs_dim, n_actions, episode_length, seed, preset="cpu", overrides=(), device="cpu")`.
+    /// `NativeAgent(algo, obs_dim, n_actions, episode_length, seed, preset="cpu", overrides=(),
+    /// device="cpu", total_steps=None, env_id="")`.
     ///
     /// `n_actions`: the action dimension (tdmpc2) or the number of discrete actions (told,
     /// told-zero). `overrides`: `key=value` strings, as `told train --set` takes them.
+    /// `total_steps`: the run's length in env steps, for the keys that depend on it
+    /// (`visit_temperature_steps = 0`, told-zero). `env_id`: named in errors about the data.
     /// Unknown algorithms, presets, keys or bad values raise ValueError naming the valid ones.
     #[new]
-    #[pyo3(signature = (algo, obs_dim, n_actions, episode_length, seed, preset="cpu", overrides=Vec::new(), device="cpu"))]
+    #[pyo3(signature = (algo, obs_dim, n_actions, episode_length, seed, preset="cpu", overrides=Vec::new(), device="cpu", total_steps=None, env_id=""))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         algo: &str,
         obs_dim: usize,
@@ -99,6 +105,8 @@ impl NativeAgent {
         preset: &str,
         overrides: Vec<String>,
         device: &str,
+        total_steps: Option<u64>,
+        env_id: &str,
     ) -> PyResult<Self> {
         let kind = match algo {
             "tdmpc2" => AgentKind::Tdmpc2,
@@ -115,7 +123,10 @@ impl NativeAgent {
                 "{algo}: obs_dim, n_actions and episode_length must be positive (got {obs_dim}, {n_actions}, {episode_length})"
             )));
         }
-        let cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
+        let mut cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
+        if let Some(steps) = total_steps {
+            cfg.resolve_run(steps);
+        }
         let device = told_core::device(device).map_err(to_py)?;
         let agent = if kind == AgentKind::Tdmpc2 {
             TdMpc2::new(cfg, obs_dim, n_actions, episode_length, seed, device)
@@ -123,7 +134,7 @@ impl NativeAgent {
             TdMpc2::new_discrete(kind, cfg, obs_dim, n_actions, episode_length, seed, device)
         }
         .map_err(to_py)?;
-        Ok(NativeAgent { agent, algo: kind.name(), obs_dim, n_actions, discrete: kind != AgentKind::Tdmpc2 })
+        Ok(NativeAgent { agent, algo: kind.name(), obs_dim, n_actions, discrete: kind != AgentKind::Tdmpc2, env_id: env_id.to_string() })
     }
 
     /// `tdmpc2`, `told` or `told-zero`.
@@ -207,8 +218,9 @@ impl NativeAgent {
             return Err(PyValueError::new_err(format!("{}: observe takes one transition (obs of shape (1, {}))", self.algo, self.obs_dim)));
         }
         let action = self.action(action)?;
-        self.agent.observe(&Transition { obs: o[0], action: &action, reward, next_obs: n[0], terminated, truncated });
-        Ok(())
+        self.agent
+            .observe(&Transition { obs: o[0], action: &action, reward, next_obs: n[0], terminated, truncated })
+            .map_err(|e| to_py(e.in_env(&self.env_id)))
     }
 
     /// The updates owed at training env step `env_step` (1-based, after its `observe`);

@@ -30,8 +30,11 @@ pub trait Agent {
     /// argmax); otherwise the exploring one. Evaluation passes the same envs in the same
     /// order at every step of an evaluation (finished ones included, their actions unused).
     fn act(&mut self, obs: &[&[f32]], t0: &[bool], eval: bool) -> crate::Result<Vec<Action>>;
-    /// Called after every training-env step.
-    fn observe(&mut self, _t: &Transition<'_>) {}
+    /// Called after every training-env step. A transition with a NaN or infinite value is an
+    /// error ([`crate::Error::NonFiniteData`]), never stored.
+    fn observe(&mut self, _t: &Transition<'_>) -> crate::Result<()> {
+        Ok(())
+    }
     /// Called once per training-env step after `observe`; returns metrics to log, if any.
     fn update(&mut self, _env_step: u64) -> crate::Result<Option<Value>> {
         Ok(None)

@@ -14,6 +14,7 @@ use told_envs::{Action, Space};
 use super::{Agent, Transition};
 use crate::buffer::{Batch, NStep, ReplayBuffer as Buffer};
 use crate::config::{Config, Derived};
+use crate::draws;
 use crate::eval::derive_seed;
 use crate::frozen::FrozenModel;
 use crate::math;
@@ -125,6 +126,13 @@ impl TdMpc2 {
 
     fn build(kind: AgentKind, cfg: Config, obs_dim: usize, action_dim: usize, episode_length: usize, seed: u64, device: Device) -> Result<Self> {
         cfg.validate()?;
+        if kind == AgentKind::ToldZero && cfg.visit_temperature_steps == 0 && cfg.visit_temperature_start != cfg.visit_temperature_end {
+            return Err(Error::Config(format!(
+                "visit_temperature_steps = 0 means the run's length, which this agent was not told (the temperature anneals from {} to {}): \
+                 resolve the config with Config::resolve_run(steps) (told train does; in Python pass total_steps=) or set visit_temperature_steps",
+                cfg.visit_temperature_start, cfg.visit_temperature_end
+            )));
+        }
         let derived = cfg.derive(episode_length, if kind.discrete() { 1 } else { action_dim });
         tch::manual_seed(derive_seed(&[seed, 0]) as i64);
         let model = WorldModel::new(&cfg, obs_dim as i64, action_dim as i64, kind.discrete(), device);
@@ -188,15 +196,30 @@ impl TdMpc2 {
         Tensor::from_slice(&flat).reshape([obs.len() as i64, self.obs_dim]).to_device(self.device)
     }
 
-    /// One gradient update of the world model and the policy on a sampled batch.
+    /// One gradient update of the world model and the policy on a sampled batch
+    /// (TD-MPC2's `update(buffer)`).
     pub fn update_once(&mut self) -> Result<UpdateInfo> {
         let seed = self.reseed();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (h, b) = (self.cfg.horizon, self.cfg.batch_size);
-        let gamma = self.derived.discount;
-        let nstep = (self.cfg.td_steps > 1).then_some(NStep { steps: self.cfg.td_steps as usize, discount: gamma });
+        let nstep = (self.cfg.td_steps > 1).then_some(NStep { steps: self.cfg.td_steps as usize, discount: self.derived.discount });
         let mut batch = Batch::default();
         self.buffer.sample_nstep_into(b as usize, h as usize, nstep, &mut rng, &mut batch)?;
+        self.update_on(&batch)
+    }
+
+    /// One gradient update on `batch` (TD-MPC2's `_update`): the TD targets (`_td_target`),
+    /// the world-model losses and step, the policy step (`update_pi`) and the target Polyak
+    /// step. The batch holds `horizon + 1` observations and `horizon` transitions of
+    /// `batch_size` slices (and the n-step fields when `td_steps > 1`). Its random draws go
+    /// through [`crate::draws`]; the TD targets are noted there as `td_target` `[H, B, 1]`.
+    pub fn update_on(&mut self, batch: &Batch) -> Result<UpdateInfo> {
+        let (h, b) = (self.cfg.horizon, self.cfg.batch_size);
+        if (batch.horizon, batch.batch) != (h as usize, b as usize) {
+            return Err(Error::Config(format!("update_on: a batch of {} slices of horizon {}, the config has {b} and {h}", batch.batch, batch.horizon)));
+        }
+        let gamma = self.derived.discount;
+        let nstep = self.cfg.td_steps > 1;
         let dev = self.device;
         let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).reshape(shape).to_device(dev);
         let obs = t(&batch.obs, &[h + 1, b, self.obs_dim]);
@@ -209,7 +232,7 @@ impl TdMpc2 {
         // r + gamma (1 - terminated) V(z'), or n-step sum_k gamma^k r_k + w V(z_boot).
         let (next_z, td) = tch::no_grad(|| {
             let next_z = m.encode(&obs.narrow(0, 1, h));
-            let (boot_z, returns, weight) = if nstep.is_some() {
+            let (boot_z, returns, weight) = if nstep {
                 (m.encode(&t(&batch.boot_obs, &[h, b, self.obs_dim])), t(&batch.nstep_reward, &[h, b, 1]), t(&batch.boot_discount, &[h, b, 1]))
             } else {
                 (next_z.shallow_clone(), reward.shallow_clone(), (&terminated * -1.0 + 1.0) * gamma)
@@ -221,6 +244,7 @@ impl TdMpc2 {
                 m.q(&boot_z, &a, QReduce::Min, QParams::Target, false)
             };
             let td: Tensor = returns + weight * q;
+            draws::note("td_target", &td);
             (next_z, td)
         });
 
@@ -277,14 +301,15 @@ impl TdMpc2 {
         // updated (nothing uses it then).
         let logged = (self.updates + 1).is_multiple_of(self.cfg.log_every);
         let td_mpc2 = (teacher_mode != "replace" || logged).then(|| {
-            // Continuous: Q of a sampled action, entropy scaled by A (TD-MPC2). Discrete: the
-            // exact expectation sum_a pi(a|z) Q(z, a) and the discrete entropy (SPEC §3).
-            let (q, entropy, entropy_scale) = if m.discrete {
+            // Continuous: Q of a sampled action and TD-MPC2's scaled entropy (`update_pi`).
+            // Discrete: the exact expectation sum_a pi(a|z) Q(z, a) and the discrete entropy
+            // (SPEC §3).
+            let (q, entropy, scaled_entropy) = if m.discrete {
                 let (v, h) = super::told::policy_terms(m, &zs);
-                (v, h, 1.0)
+                (v, h.shallow_clone(), h)
             } else {
                 let pi = m.pi(&zs);
-                (m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true), pi.entropy, self.action_dim as f64)
+                (m.q(&zs, &pi.action, QReduce::Avg, QParams::Detached, true), pi.entropy, pi.scaled_entropy)
             };
             let q0 = q.get(0).detach().flatten(0, -1);
             let pi_q_mean = q0.mean(Kind::Float).double_value(&[]);
@@ -293,17 +318,20 @@ impl TdMpc2 {
                 let spread = (pct.double_value(&[1]) - pct.double_value(&[0])).max(1.0);
                 self.scale += self.cfg.tau * (spread - self.scale);
             }
-            let objective = &entropy * (self.cfg.entropy_coef * entropy_scale) + q / self.scale;
+            let objective = scaled_entropy * self.cfg.entropy_coef + q / self.scale;
             let loss = (-objective.mean_dim(&[1i64, 2][..], false, Kind::Float) * &rho_pi).mean(Kind::Float);
             (loss, entropy.mean(Kind::Float).double_value(&[]), pi_q_mean)
         });
         let (pi_entropy, pi_q_mean) = td_mpc2.as_ref().map_or((f64::NAN, f64::NAN), |t| (t.1, t.2));
         // Search as a teacher (TOLD-ZERO): cross-entropy of pi(.|z_t) to the stored search
-        // policy at the slice's first H steps, rho-weighted; alone or added.
+        // policy at the slice's first H steps, rho-weighted; alone or added. Transitions of the
+        // seed phase's random actions store no target (all zeros), as MuZero stores no search
+        // policy for them: each step's cross-entropy is the mean over the slices that have one.
         let pi_loss = if teacher_mode != "none" {
             let target = t(&batch.aux, &[h, b, self.action_dim]);
+            let has_target = target.sum_dim_intlist(-1, false, Kind::Float).sum_dim_intlist(1, false, Kind::Float).clamp_min(1.0);
             let log_pi = m.pi(&zs.narrow(0, 0, h)).log_pi;
-            let ce = -(target * log_pi).sum_dim_intlist(-1, false, Kind::Float).mean_dim(1, false, Kind::Float);
+            let ce = -(target * log_pi).sum_dim_intlist(-1, false, Kind::Float).sum_dim_intlist(1, false, Kind::Float) / has_target;
             let teacher = (ce * rho_pi.narrow(0, 0, h)).mean(Kind::Float) * self.cfg.teacher_coef;
             match td_mpc2 {
                 Some((loss, ..)) if teacher_mode == "add" => loss + teacher,
@@ -377,7 +405,8 @@ impl TdMpc2 {
         }
     }
 
-    /// The visit-count temperature at the current env step (linear from start to end).
+    /// The visit-count temperature at the current env step (linear from start to end over
+    /// `visit_temperature_steps`, resolved before the agent is built).
     pub fn visit_temperature(&self) -> f64 {
         let span = self.cfg.visit_temperature_steps.max(1) as f64;
         let frac = (self.env_steps as f64 / span).min(1.0);
@@ -418,6 +447,28 @@ impl TdMpc2 {
             self.last_search_policy = Some(out.action_weights[..out.num_actions].iter().map(|&w| w as f32).collect());
         }
         Ok(Tensor::from_slice(&actions))
+    }
+
+    /// The running scale S of the policy loss's Q values (TD-MPC2's `RunningScale`).
+    pub fn q_scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// Adam's moments of every online parameter, named as [`WorldModel::named_tensors`]
+    /// names the parameter: `(name, first moment, second moment)`, in name order, both
+    /// optimisers (world model and policy) together.
+    pub fn named_moments(&self) -> Vec<(String, Tensor, Tensor)> {
+        let vars = self.model.vs.variables();
+        let mut out = Vec::new();
+        for opt in [&self.optim, &self.pi_optim] {
+            let (m, v) = opt.state();
+            for (i, p) in opt.params().iter().enumerate() {
+                let name = vars.iter().find(|(_, t)| t.data_ptr() == p.data_ptr()).map(|(n, _)| n.clone()).expect("every optimised tensor is a model variable");
+                out.push((name, m[i].shallow_clone(), v[i].shallow_clone()));
+            }
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
     }
 
     /// Saves the agent's whole state (model, target, optimiser moments, scale, counters,
@@ -497,9 +548,10 @@ impl Agent for TdMpc2 {
         Ok(flat.chunks(self.action_dim as usize).map(|c| Action::Continuous(c.to_vec())).collect())
     }
 
-    fn observe(&mut self, t: &Transition<'_>) {
+    fn observe(&mut self, t: &Transition<'_>) -> Result<()> {
+        check_finite(t, self.env_steps + 1)?;
         if !self.episode_open {
-            self.buffer.start_episode(t.obs).expect("observation width checked at construction");
+            self.buffer.start_episode(t.obs)?;
             self.episode_open = true;
         }
         let one_hot;
@@ -511,17 +563,18 @@ impl Agent for TdMpc2 {
             }
         };
         if self.kind == AgentKind::ToldZero {
-            // The search policy of this step (uniform for the seed phase's random actions).
+            // The search policy of this step; none (zeros) for the seed phase's random actions.
             let n = self.action_dim as usize;
-            let aux = self.last_search_policy.take().unwrap_or_else(|| vec![1.0 / n as f32; n]);
-            self.buffer.push_with_aux(a, t.reward as f32, t.next_obs, t.terminated, &aux).expect("widths checked at construction");
+            let aux = self.last_search_policy.take().unwrap_or_else(|| vec![0.0; n]);
+            self.buffer.push_with_aux(a, t.reward as f32, t.next_obs, t.terminated, &aux)?;
         } else {
-            self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated).expect("widths checked at construction");
+            self.buffer.push(a, t.reward as f32, t.next_obs, t.terminated)?;
         }
         if t.terminated || t.truncated {
             self.episode_open = false;
         }
         self.env_steps += 1;
+        Ok(())
     }
 
     fn update(&mut self, env_step: u64) -> Result<Option<Value>> {
@@ -562,6 +615,26 @@ impl Agent for TdMpc2 {
     }
 }
 
+/// Refuses a transition with a non-finite observation, next observation, reward or action
+/// (`step`: its 1-based env step), before anything of it is stored.
+fn check_finite(t: &Transition<'_>, step: u64) -> Result<()> {
+    let bad = |what: &str, value: f64| Err(Error::NonFiniteData { env: String::new(), what: what.to_string(), value, step });
+    for (name, xs) in [("observation", t.obs), ("next observation", t.next_obs)] {
+        if let Some(i) = xs.iter().position(|x| !x.is_finite()) {
+            return bad(&format!("{name}[{i}]"), xs[i] as f64);
+        }
+    }
+    if !t.reward.is_finite() {
+        return bad("reward", t.reward);
+    }
+    if let Action::Continuous(a) = t.action
+        && let Some(i) = a.iter().position(|x| !x.is_finite())
+    {
+        return bad(&format!("action[{i}]"), a[i] as f64);
+    }
+    Ok(())
+}
+
 /// Handles sharing the storage of `params` (what an optimiser updates in place).
 fn shallow(params: &[Tensor]) -> Vec<Tensor> {
     params.iter().map(Tensor::shallow_clone).collect()
@@ -570,6 +643,49 @@ fn shallow(params: &[Tensor]) -> Vec<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn small_zero() -> Config {
+        let mut c = Config::preset("zero").unwrap();
+        c.apply(&["enc_dim=16", "mlp_dim=16", "latent_dim=8", "batch_size=16"]).unwrap();
+        c
+    }
+
+    #[test]
+    fn an_annealed_visit_temperature_needs_the_run_length() {
+        crate::test_util::in_own_process("agent::tdmpc2::tests::an_annealed_visit_temperature_needs_the_run_length", || {
+            let mut c = small_zero();
+            c.apply(&["visit_temperature_start=1.0", "visit_temperature_end=0.25"]).unwrap();
+            assert_eq!(c.visit_temperature_steps, 0);
+            let err = TdMpc2::new_discrete(AgentKind::ToldZero, c.clone(), 4, 2, 200, 0, Device::Cpu).err().expect("refused").to_string();
+            assert!(err.contains("visit_temperature_steps = 0") && err.contains("resolve_run") && err.contains("total_steps="), "{err}");
+            c.resolve_run(1000);
+            let mut agent = TdMpc2::new_discrete(AgentKind::ToldZero, c, 4, 2, 200, 0, Device::Cpu).unwrap();
+            agent.env_steps = 500;
+            assert!((agent.visit_temperature() - 0.625).abs() < 1e-12, "{}", agent.visit_temperature());
+            // A temperature held constant needs no length.
+            TdMpc2::new_discrete(AgentKind::ToldZero, small_zero(), 4, 2, 200, 0, Device::Cpu).unwrap();
+        });
+    }
+
+    #[test]
+    fn the_seed_phase_gives_the_search_teacher_no_target() {
+        crate::test_util::in_own_process("agent::tdmpc2::tests::the_seed_phase_gives_the_search_teacher_no_target", || {
+            let mut agent = TdMpc2::new_discrete(AgentKind::ToldZero, small_zero(), 4, 2, 200, 0, Device::Cpu).unwrap();
+            assert!(agent.env_steps < agent.derived.seed_steps);
+            for k in 0..60 {
+                let obs = [k as f32 * 0.01, 0.0, 0.0, 0.0];
+                let next = [(k + 1) as f32 * 0.01, 0.0, 0.0, 0.0];
+                let a = agent.act(&[&obs], &[k == 0], false).unwrap().pop().unwrap();
+                agent.observe(&Transition { obs: &obs, action: &a, reward: 1.0, next_obs: &next, terminated: false, truncated: false }).unwrap();
+            }
+            // Every slice comes from the random seed phase: the teacher (replacing the TD-MPC2
+            // policy loss in the zero preset) has nothing to teach. A uniform target would give
+            // a cross-entropy of about ln 2.
+            assert_eq!(agent.cfg.search_teacher, "replace");
+            let info = agent.update_once().unwrap();
+            assert_eq!(info.pi_loss, 0.0, "{info:?}");
+        });
+    }
 
     #[test]
     fn the_search_takes_its_settings_from_the_config() {

@@ -32,6 +32,7 @@ use tch::{Kind, Tensor};
 
 use super::LatentModel;
 use crate::config::{Config, Derived};
+use crate::draws;
 
 /// MPPI's hyper-parameters (TD-MPC2's names; see [`Config`] for each key's meaning).
 #[derive(Clone, Debug, PartialEq)]
@@ -61,6 +62,10 @@ pub struct MppiConfig {
     /// In eval mode, return the first step of the final weighted mean rather than of an elite
     /// drawn by weight (TD-MPC2 draws; this is not in TD-MPC2, and off by default).
     pub eval_mean: bool,
+    /// With a termination head: weight later rewards and the terminal value by the product of
+    /// the continuation probabilities (false, the default: TD-MPC2's rule, a trajectory ends at
+    /// the first latent with P(terminated) > 0.5).
+    pub soft_termination: bool,
     /// On the CPU, trajectories are valued in chunks of at most this many rows, each chunk
     /// through the whole horizon before the next (0: all rows at once). See [`CPU_CHUNK_ROWS`].
     /// Not used on other devices, where one large batch is fastest.
@@ -91,6 +96,7 @@ impl MppiConfig {
             terminal_q: cfg.terminal_q,
             action_dim: derived.action_dim as i64,
             eval_mean: cfg.mppi_eval_mean,
+            soft_termination: cfg.mppi_soft_termination,
             chunk_rows: CPU_CHUNK_ROWS,
         }
     }
@@ -157,7 +163,9 @@ impl Mppi {
                     }
                     steps.push(at.view([e, p, a]));
                 }
-                Tensor::stack(&steps, 0)
+                let pa = Tensor::stack(&steps, 0);
+                draws::note("mppi.pi_actions", &pa);
+                pa
             });
 
             // Initial moments: [H, E, A].
@@ -172,7 +180,7 @@ impl Mppi {
             let mut elites = Tensor::new();
             let mut score = Tensor::new();
             for _ in 0..c.iterations {
-                let noise = Tensor::randn([h, e, n - p, a], opts);
+                let noise = draws::randn("mppi.noise", &[h, e, n - p, a], opts);
                 let sampled = mean.unsqueeze(2).addcmul(&std.unsqueeze(2), &noise).clamp(-1.0, 1.0);
                 let actions = match &pi_actions {
                     Some(pa) => Tensor::cat(&[pa, &sampled], 2),
@@ -182,6 +190,8 @@ impl Mppi {
 
                 let value = self.value(model, &zs, &actions, &disc, disc_h).view([e, n]).nan_to_num(0.0, None, None);
                 let (top, idx) = value.topk(k, 1, true, true); // [E, K], best first
+                draws::note("mppi.value", &value);
+                draws::note("mppi.elite_idx", &idx);
                 elites = actions.view([h, e, n, a]).gather(2, &idx.view([1, e, k, 1]).expand([h, e, k, a], false), false); // [H, E, K, A]
                 // exp(temperature (v - max v)), normalised (the shift keeps it finite for huge v).
                 score = ((&top - top.narrow(1, 0, 1)) * c.temperature).softmax(1, top.kind());
@@ -191,46 +201,72 @@ impl Mppi {
                     .sum_dim_intlist(2, false, elites.kind())
                     .sqrt()
                     .clamp(c.min_std, c.max_std);
+                draws::note("mppi.score", &score);
+                draws::note("mppi.mean", &mean);
+                draws::note("mppi.std", &std);
             }
 
             let first = if eval && c.eval_mean {
                 mean.get(0)
             } else {
-                let pick = score.multinomial(1, true).view([e, 1, 1]).expand([e, 1, a], false);
+                // An elite drawn with probability equal to its weight, by the Gumbel-max trick as
+                // TD-MPC2's `gumbel_softmax_sample` does: argmax(log w - log E), E ~ Exp(1).
+                let g = draws::exponential("mppi.gumbel", &[e, k], opts);
+                let pick = (score.log() - g.log()).argmax(1, false).view([e, 1, 1]).expand([e, 1, a], false);
                 elites.get(0).gather(1, &pick, false).squeeze_dim(1)
             };
-            let action = if eval { first } else { first + std.get(0) * Tensor::randn([e, a], opts) };
+            let action = if eval { first } else { first + std.get(0) * draws::randn("mppi.action_noise", &[e, a], opts) };
             self.prev_mean = Some(mean.permute([1, 0, 2]).contiguous());
             action.clamp(-1.0, 1.0)
         })
     }
 
     /// Values `[E*N]` of the trajectories `actions` (`[H, E*N, A]`) from the latents `zs`
-    /// (`[E*N, latent]`); `disc` is `[discount^t]_{t<H}`, `disc_h` is `discount^H`. On the
-    /// CPU in chunks of [`MppiConfig::chunk_rows`] rows.
+    /// (`[E*N, latent]`); `disc` is `[discount^t]_{t<H}`, `disc_h` is `discount^H`.
+    ///
+    /// On the CPU the rollouts go in chunks of [`MppiConfig::chunk_rows`] rows; the terminal
+    /// `pi_sample` and `q_avg` then take every row at once, so a plan draws the same policy
+    /// noise and the same two Q heads per iteration as TD-MPC2's `_estimate_value` (one call
+    /// over all samples), chunked or not.
     fn value(&self, model: &dyn LatentModel, zs: &Tensor, actions: &Tensor, disc: &Tensor, disc_h: f64) -> Tensor {
         let rows = zs.size()[0];
         let chunk = self.cfg.chunk_rows;
-        if chunk <= 0 || chunk >= rows || zs.device() != tch::Device::Cpu {
-            return self.value_rows(model, zs, actions, disc, disc_h);
+        let (g, z_h, alive) = if chunk <= 0 || chunk >= rows || zs.device() != tch::Device::Cpu {
+            self.rollout(model, zs, actions, disc)
+        } else {
+            let parts: Vec<(Tensor, Tensor, Option<Tensor>)> = (0..rows)
+                .step_by(chunk as usize)
+                .map(|start| {
+                    let len = chunk.min(rows - start);
+                    self.rollout(model, &zs.narrow(0, start, len), &actions.narrow(1, start, len), disc)
+                })
+                .collect();
+            let cat = |f: &dyn Fn(&(Tensor, Tensor, Option<Tensor>)) -> Tensor| Tensor::cat(&parts.iter().map(f).collect::<Vec<_>>(), 0);
+            let alive = parts[0].2.is_some().then(|| cat(&|p| p.2.as_ref().expect("every chunk has one").shallow_clone()));
+            (cat(&|p| p.0.shallow_clone()), cat(&|p| p.1.shallow_clone()), alive)
+        };
+        if !self.cfg.terminal_q {
+            return g;
         }
-        let parts: Vec<Tensor> = (0..rows)
-            .step_by(chunk as usize)
-            .map(|start| {
-                let len = chunk.min(rows - start);
-                self.value_rows(model, &zs.narrow(0, start, len), &actions.narrow(1, start, len), disc, disc_h)
-            })
-            .collect();
-        Tensor::cat(&parts, 0)
+        let mut q = model.q_avg(&z_h, &model.pi_sample(&z_h));
+        if let Some(w) = &alive {
+            q *= w;
+        }
+        g + q.view([-1]) * disc_h
     }
 
-    /// [`Mppi::value`] of all the given rows at once.
-    fn value_rows(&self, model: &dyn LatentModel, zs: &Tensor, actions: &Tensor, disc: &Tensor, disc_h: f64) -> Tensor {
+    /// Rolls `zs` (`[R, latent]`) through `actions` (`[H, R, A]`): the discounted reward sum
+    /// `[R]`, the last latent `[R, latent]` (z_H with terminal_q, else z_{H-1}, unused) and,
+    /// with a termination head, whether the episode still goes on at it `[R, 1]`.
+    ///
+    /// Termination as TD-MPC2 does it (`_estimate_value`, `episodic`): a transition into a
+    /// latent with P(terminated) > 0.5 ends the trajectory, so the rewards after it and the
+    /// terminal value count 0. With [`MppiConfig::soft_termination`] they are weighted by the
+    /// product of the continuation probabilities instead (not in TD-MPC2).
+    fn rollout(&self, model: &dyn LatentModel, zs: &Tensor, actions: &Tensor, disc: &Tensor) -> (Tensor, Tensor, Option<Tensor>) {
         let h = self.cfg.horizon;
         let mut z = zs.shallow_clone();
         let mut rewards = Vec::with_capacity(h as usize);
-        // With a termination head: the probability `[E*N, 1]` that the episode is still going
-        // at z_t; later rewards and the terminal value are weighted by it.
         let mut alive: Option<Tensor> = None;
         for t in 0..h {
             let at = actions.get(t);
@@ -242,6 +278,8 @@ impl Mppi {
             if t + 1 < h || self.cfg.terminal_q {
                 z = model.next(&z, &at);
                 if let Some(c) = model.continuation(&z) {
+                    // Hard: goes on unless P(terminated) = 1 - c > 0.5.
+                    let c = if self.cfg.soft_termination { c } else { (&c * -1.0 + 1.0).le(0.5).to_kind(c.kind()) };
                     alive = Some(match alive {
                         Some(w) => w * c,
                         None => c,
@@ -249,16 +287,7 @@ impl Mppi {
                 }
             }
         }
-        let g = Tensor::cat(&rewards, 1).matmul(disc); // [E*N]
-        if self.cfg.terminal_q {
-            let mut q = model.q_avg(&z, &model.pi_sample(&z));
-            if let Some(w) = &alive {
-                q *= w;
-            }
-            g + q.view([-1]) * disc_h
-        } else {
-            g
-        }
+        (Tensor::cat(&rewards, 1).matmul(disc), z, alive)
     }
 
     /// The starting mean `[E, H, A]`: per root, the previous final mean shifted by one step
@@ -402,6 +431,7 @@ mod tests {
             terminal_q: true,
             action_dim: 2,
             eval_mean: false,
+            soft_termination: false,
             chunk_rows: 0,
         }
     }

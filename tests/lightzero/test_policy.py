@@ -151,6 +151,33 @@ def test_the_native_agent_checks_shapes() -> None:
         _native.NativeAgent("ppo", 3, 1, 200, 0)
 
 
+def test_non_finite_data_is_a_value_error_naming_env_step_and_value() -> None:
+    agent = _native.NativeAgent("tdmpc2", 3, 1, 200, 0, overrides=SMALL, env_id="Pendulum-v1")
+    z = np.zeros((1, 3), np.float32)
+    a = np.zeros(1, np.float32)
+    agent.observe(z, a, 0.0, z, False, False)
+    bad = z.copy()
+    bad[0, 2] = np.nan
+    with pytest.raises(ValueError, match=r"^Pendulum-v1: the next observation\[2\] at env step 2 is NaN"):
+        agent.observe(z, a, 0.0, bad, False, False)
+    with pytest.raises(ValueError, match=r"the reward at env step 2 is -inf"):
+        agent.observe(z, a, float("-inf"), z, False, False)
+    # Nothing of the refused transitions was stored: the next good one is env step 2.
+    agent.observe(z, a, 0.0, z, False, False)
+    # An agent not told its env's id says so.
+    fresh = _native.NativeAgent("tdmpc2", 3, 1, 200, 0, overrides=SMALL)
+    with pytest.raises(ValueError, match=r"^the environment: the observation\[0\] at env step 1 is inf"):
+        fresh.observe(np.full((1, 3), np.inf, np.float32), a, 0.0, z, False, False)
+
+
+def test_told_zero_visit_temperature_is_resolved_from_total_steps() -> None:
+    anneal = SMALL + ["visit_temperature_start=1.0", "visit_temperature_end=0.25"]
+    with pytest.raises(ValueError, match=r"visit_temperature_steps = 0 means the run's length.*total_steps="):
+        _native.NativeAgent("told-zero", 4, 2, 200, 0, overrides=anneal)
+    agent = _native.NativeAgent("told-zero", 4, 2, 200, 0, overrides=anneal, total_steps=5000)
+    assert json.loads(agent.describe())["config"]["visit_temperature_steps"] == 5000
+
+
 def test_train_entry_point_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from lightzero_adapter.train import main
 

@@ -45,7 +45,7 @@ enum Command {
         #[arg(long)]
         env: String,
         /// Seed of the first reset (later episodes continue the env's generator) and of the policy.
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = parse_seed)]
         seed: u64,
         /// Environment steps to take.
         #[arg(long, default_value_t = 1000)]
@@ -68,7 +68,7 @@ enum Command {
         #[arg(long)]
         env: String,
         /// Run seed (training env, agent, evaluation episodes).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true, value_parser = parse_seed)]
         seed: u64,
         /// Environment steps to train for.
         #[arg(long)]
@@ -94,9 +94,24 @@ enum Command {
         /// The run folder. Default: results/runs/<algo>/<env>/seed_<seed>.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Continue the run in --out instead of refusing an existing one.
+        /// Continue the run in --out from its last checkpoint instead of refusing an existing
+        /// one. The folder must hold the same run (algorithm, env, seed, config, env options,
+        /// device, build); what differs is named. A folder with no checkpoint yet starts over.
         #[arg(long)]
         resume: bool,
+        /// With --resume: run to a different --steps than the folder's run was started with
+        /// (a finished run goes on as one run of the new length would; fewer steps than done
+        /// are refused). Recorded in run.json's `history`.
+        #[arg(long, requires = "resume")]
+        extend: bool,
+        /// With --resume: load the previous checkpoint (checkpoint.prev), for when the newest
+        /// is damaged.
+        #[arg(long, requires = "resume")]
+        previous_checkpoint: bool,
+        /// Checkpoint at the first episode end after this many minutes since the last
+        /// checkpoint (besides after every evaluation and every checkpoint_every env steps).
+        #[arg(long, default_value_t = told_core::train::CHECKPOINT_MINUTES)]
+        checkpoint_minutes: f64,
         /// No progress line.
         #[arg(long)]
         quiet: bool,
@@ -120,7 +135,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = sweep::Profile::Full)]
         profile: sweep::Profile,
         /// Runs at a time on the local pool (default: the machine's cores).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, value_parser = parse_at_least_one)]
         jobs: Option<usize>,
         /// Run on this Ray cluster instead (`local`: start a local Ray instance).
         #[arg(long, value_name = "ADDRESS")]
@@ -148,7 +163,7 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Runs at a time (default: the machine's cores).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, value_parser = parse_at_least_one)]
         jobs: Option<usize>,
         /// Only the checks whose name contains one of these.
         #[arg(long)]
@@ -160,10 +175,10 @@ enum Command {
         #[arg(long)]
         checkpoint: PathBuf,
         /// Episodes (each on its own env instance, stepping together).
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, allow_negative_numbers = true, value_parser = parse_at_least_one)]
         episodes: usize,
         /// Seed of the evaluation episodes.
-        #[arg(long, default_value_t = 12345)]
+        #[arg(long, default_value_t = 12345, allow_negative_numbers = true, value_parser = parse_seed)]
         seed: u64,
         /// libtorch device: cpu, cuda or cuda:N.
         #[arg(long, default_value = "cpu")]
@@ -261,6 +276,20 @@ impl EnvArgs {
     }
 }
 
+/// `--seed`: a non-negative integer (clap puts the option and the value before the message).
+fn parse_seed(s: &str) -> Result<u64, String> {
+    s.trim().parse().map_err(|_| "seeds are non-negative integers (0, 1, 2, ...)".to_string())
+}
+
+/// A count that must be at least 1 (`--episodes`, `--jobs`).
+fn parse_at_least_one(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("it must be at least 1; pass 1 or more".to_string()),
+        Err(_) => Err("expected a whole number of at least 1".to_string()),
+    }
+}
+
 #[derive(Copy, Clone, Debug, ValueEnum)]
 enum Policy {
     /// Uniform random actions.
@@ -319,7 +348,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Envs { native } => list_envs(native),
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
-        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, quiet, rerun, rerun_connect, env_opts } => {
+        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, env_opts } => {
             let rerun = stream::Target::from_args(rerun, rerun_connect)?;
             let cfg = sweep::run_config(&preset, eval_every, eval_episodes, &set, steps)?;
             if threads < 1 {
@@ -329,8 +358,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let device = told_core::device(&device)?;
             let algo_name = algo.name();
             let out = out.unwrap_or_else(|| PathBuf::from(format!("results/runs/{algo_name}/{}/seed_{seed}", env.replace(':', "_"))));
+            if !(checkpoint_minutes >= 0.0 && checkpoint_minutes.is_finite()) {
+                bail!("--checkpoint-minutes must be a number of minutes >= 0 (0: no wall-time checkpoints), got {checkpoint_minutes}");
+            }
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
-            train_cmd(&run, &out, resume, quiet, rerun.as_ref())
+            let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes };
+            train_cmd(&run, &out, &how, quiet, rerun.as_ref())
         }
         Command::Sweep { specs, profile, jobs, ray, dry_run, status, rerun, rerun_connect } => {
             let rerun = stream::Target::from_args(rerun.then(|| PathBuf::from("run.rrd")), rerun_connect)?;
@@ -429,6 +462,7 @@ fn rollout(id: &str, seed: u64, steps: u64, policy: Policy, jsonl: bool, opts: &
 }
 
 /// Everything that defines a run.
+#[derive(Clone)]
 struct RunSpec {
     algo: Algo,
     env: String,
@@ -473,7 +507,108 @@ fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
     })
 }
 
-fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, rerun: Option<&stream::Target>) -> anyhow::Result<()> {
+/// How `told train` treats an existing run folder.
+struct Resume {
+    resume: bool,
+    extend: bool,
+    previous_checkpoint: bool,
+    checkpoint_minutes: f64,
+}
+
+/// Set by SIGINT / SIGTERM: the training loop stops at the next episode end, checkpointed.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The first SIGINT or SIGTERM asks the loop to stop at the next episode end; a second one
+/// ends the process at once (the run then resumes from its last checkpoint).
+#[allow(unsafe_code)]
+fn install_stop_handler() {
+    extern "C" fn on_signal(_: libc::c_int) {
+        if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            // SAFETY: _exit is async-signal-safe.
+            unsafe { libc::_exit(130) };
+        }
+    }
+    let handler = on_signal as extern "C" fn(libc::c_int);
+    // SAFETY: the handler only touches an atomic and calls _exit, both async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, handler as libc::sighandler_t);
+    }
+}
+
+/// Config keys that do not change what a run computes (a resume may change them).
+const NOT_IDENTITY: [&str; 2] = ["agent.checkpoint_every", "agent.log_every"];
+
+/// What a run folder holds: everything that decides what the run computes, save its length.
+fn identity(run: &RunSpec) -> serde_json::Value {
+    json!({
+        "algo": run.algo.name(), "env": run.env, "seed": run.seed, "agent": run.cfg,
+        "action_repeat": run.env_opts.action_repeat, "gym_kwargs": run.env_opts.gym_kwargs,
+        "device": format!("{:?}", run.device), "build": told_core::results::git_revision(),
+    })
+}
+
+fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, rerun: Option<&stream::Target>) -> anyhow::Result<()> {
+    let _lock = told_core::lock::RunLock::acquire(out)?;
+    let mut run_cfg = run.cfg.clone();
+    let mut history = Vec::new();
+    let mut resume = how.resume && out.join("run.json").exists();
+    if resume {
+        let old: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json"))?).with_context(|| format!("reading {}", out.join("run.json").display()))?;
+        let old_steps = old["config"]["steps"].as_u64().unwrap_or(0);
+        let Some(old_id) = old.get("identity").filter(|v| !v.is_null()) else {
+            bail!(
+                "{} was written before run folders recorded their identity (build {}): resume it with that build, or delete the folder to rerun it",
+                out.display(),
+                old["git_revision"].as_str().unwrap_or("unknown")
+            );
+        };
+        if run.steps != old_steps && !how.extend {
+            bail!("{} is a run of {old_steps} env steps, this command asks for {}: pass --extend to change its length", out.display(), run.steps);
+        }
+        if how.extend {
+            // The schedule keys derived from the length stay those of the run as it began.
+            if let Some(v) = old_id["agent"]["visit_temperature_steps"].as_u64() {
+                run_cfg.visit_temperature_steps = v;
+            }
+        }
+        let run_now = RunSpec { cfg: run_cfg.clone(), ..run.clone() };
+        let diff = told_core::checkpoint::differences(&identity(&run_now), old_id, &NOT_IDENTITY);
+        if !diff.is_empty() {
+            bail!("{} holds another run; this command differs in {} (use another --out, or the command that made it)", out.display(), diff.join("; "));
+        }
+        let done = told_core::checkpoint::find(out, told_core::checkpoint::Which::Latest)
+            .and_then(|d| std::fs::read_to_string(d.join("loop.json")).ok())
+            .and_then(|t| serde_json::from_str::<LoopState>(&t).ok())
+            .map_or(0, |s| s.step);
+        let finished = old["status"] == "complete";
+        let done = if finished { old_steps.max(done) } else { done };
+        if run.steps < done {
+            bail!("{} has done {done} env steps; it cannot be resumed to fewer (--steps {})", out.display(), run.steps);
+        }
+        if finished && run.steps == old_steps {
+            println!("{}: already complete ({old_steps} env steps); nothing to do", out.display());
+            return Ok(());
+        }
+        if run.steps != old_steps {
+            history = old["history"].as_array().cloned().unwrap_or_default();
+            history.push(json!({"time": told_core::results::now_rfc3339(), "steps_from": old_steps, "steps_to": run.steps, "build": told_core::results::git_revision()}));
+        }
+        let legacy = out.join("checkpoint").join("loop.json").exists() && told_core::checkpoint::find(out, told_core::checkpoint::Which::Latest).is_none();
+        if legacy {
+            bail!("{}'s checkpoint has no checksums (an older format): resume it with the build that made it, or delete the folder to rerun it", out.display());
+        }
+        if told_core::checkpoint::find(out, told_core::checkpoint::Which::Latest).is_none() {
+            if !quiet {
+                eprintln!("{} has no checkpoint yet (the run stopped before its first): starting it over", out.display());
+            }
+            for f in ["run.json", "eval.csv", "train.jsonl"] {
+                let _ = std::fs::remove_file(out.join(f));
+            }
+            resume = false;
+        }
+    }
+    let run = &RunSpec { cfg: run_cfg, ..run.clone() };
     let (mut env, mut eval_envs) = make_envs(&run.env, &run.env_opts, run.cfg.eval_episodes)?;
     let mut agent = build_agent(run, env.as_ref())?;
     let described = agent.describe();
@@ -482,14 +617,16 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, re
         "agent": run.cfg, "action_repeat": run.env_opts.action_repeat, "gym_kwargs": run.env_opts.gym_kwargs,
         "device": format!("{:?}", run.device), "threads": tch::get_num_threads(),
     });
+    let id = identity(run);
     if !quiet {
         eprintln!("{} on {} (seed {}), {} env steps -> {}", agent.name(), run.env, run.seed, run.steps, out.display());
         if !described.is_null() {
             eprintln!("derived: {}  params: {}", described["derived"], described["num_params"]);
         }
     }
-    let state = if resume && out.join("run.json").exists() {
-        let state = told_core::train::prepare_resume(agent.as_mut(), out)
+    let state = if resume {
+        let which = if how.previous_checkpoint { told_core::checkpoint::Which::Previous } else { told_core::checkpoint::Which::Latest };
+        let state = told_core::train::prepare_resume(agent.as_mut(), out, which, &id, &NOT_IDENTITY)
             .with_context(|| format!("resuming {}", out.display()))?;
         if !quiet {
             eprintln!("resuming at env step {} (episode {}, {} evaluations done)", state.step, state.episode, state.evals);
@@ -498,12 +635,21 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, re
     } else {
         LoopState::default()
     };
-    let header = json!({
-        "config": config, "derived": described.get("derived"), "num_params": described.get("num_params"),
+    let mut header = json!({
+        "config": config, "identity": id, "derived": described.get("derived"), "num_params": described.get("num_params"),
         "seed": run.seed, "algo": agent.name(), "env": run.env, "backend": env.backend(),
         "observation_space": env.observation_space(), "action_space": env.action_space(),
         "max_episode_steps": env.max_episode_steps(),
     });
+    if !history.is_empty() {
+        header["history"] = json!(history);
+    } else if resume {
+        if let Ok(old) = std::fs::read_to_string(out.join("run.json")).map(|t| serde_json::from_str::<serde_json::Value>(&t).unwrap_or_default()) {
+            if let Some(h) = old.get("history").filter(|h| !h.is_null()) {
+                header["history"] = h.clone();
+            }
+        }
+    }
     // The rerun sink starts before the run folder is touched: a sink that cannot start fails here.
     let sink = match rerun {
         Some(t) => Some(stream::start(t, &format!("{}/{}/seed_{}", agent.name(), run.env.replace(':', "_"), run.seed))?),
@@ -514,17 +660,19 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, re
         writer.stream_to(Box::new(pipe));
         sink
     });
-    let opts = TrainOptions { steps: run.steps, eval_every: run.cfg.eval_every, eval_episodes: run.cfg.eval_episodes, seed: run.seed, checkpoint_every: run.cfg.checkpoint_every };
+    install_stop_handler();
+    let opts = TrainOptions {
+        checkpoint_minutes: how.checkpoint_minutes,
+        identity: id,
+        stop: Some(&STOP),
+        ..TrainOptions::new(run.steps, run.cfg.eval_every, run.cfg.eval_episodes, run.seed, run.cfg.checkpoint_every)
+    };
     let mut progress = Progress::new(format!("{} {} seed {}", agent.name(), run.env, run.seed), run.steps, quiet);
     let result = train(agent.as_mut(), env.as_mut(), &mut eval_envs, &opts, state.clone(), &mut writer, &mut progress);
     writer.set("peak_rss_mib", json!(told_core::results::peak_rss_mib()))?;
-    let result = result.map_err(anyhow::Error::from).and_then(|rows| {
-        let final_state = LoopState { step: run.steps, episode: 0, evals: state.evals + rows.len() as u64 };
-        told_core::train::save_checkpoint(agent.as_ref(), out, &final_state)?;
-        Ok(rows)
-    });
     let status = match &result {
         Ok(_) => "complete".to_string(),
+        Err(told_core::Error::Interrupted { .. }) => "interrupted".to_string(),
         Err(e) => format!("failed: {e}"),
     };
     writer.finish(&status)?;
@@ -538,7 +686,12 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, resume: bool, quiet: bool, re
             println!("{}: {} evaluations, last eval return {last:.2}", out.display(), rows.len());
             Ok(())
         }
-        Err(e) => Err(e),
+        Err(e @ told_core::Error::Interrupted { .. }) => {
+            eprintln!("{}: {e}", out.display());
+            drop(_lock);
+            std::process::exit(130);
+        }
+        Err(e) => Err(e.into()),
     }
 }
 
@@ -547,6 +700,14 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
     let head: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(run_dir.join("run.json")).with_context(|| format!("{} is not a run folder or its checkpoint (no run.json)", checkpoint.display()))?,
     )?;
+    // Before anything is built: a run that has not checkpointed yet has nothing to evaluate
+    // (checkpoint/, its previous or older copies, or the final state of a finished run).
+    if !["checkpoint", "checkpoint.prev", "checkpoint.old", "final"].iter().any(|d| run_dir.join(d).is_dir()) {
+        bail!(
+            "{} has no checkpoint to evaluate yet (a run checkpoints at episode ends as it trains, and at its end); evaluate it once it has written one",
+            run_dir.display()
+        );
+    }
     let c = &head["config"];
     let algo = match c["algo"].as_str() {
         Some("random") => Algo::Random,
@@ -574,7 +735,7 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
     tch::set_num_threads(1);
     let (env, mut eval_envs) = make_envs(&run.env, &run.env_opts, episodes)?;
     let mut agent = build_agent(&run, env.as_ref())?;
-    told_core::train::load_checkpoint(agent.as_mut(), &run_dir)?;
+    told_core::checkpoint::load_last(agent.as_mut(), &run_dir)?;
     let seeds: Vec<u64> = (0..episodes).map(|k| told_core::eval::eval_seed(seed, u64::MAX, k)).collect();
     let returns = told_core::eval::evaluate(agent.as_mut(), &mut eval_envs, &seeds)?;
     let row = told_core::results::EvalRow::from_returns(0, seed, &returns, 0.0);

@@ -90,6 +90,8 @@ pub struct Verdict {
     pub value: Option<f64>,
     pub threshold: f64,
     pub metric: Metric,
+    /// Why a seed has no value: (seed, cause), printed under the table.
+    pub causes: Vec<(u64, String)>,
 }
 
 impl Verdict {
@@ -98,7 +100,37 @@ impl Verdict {
     }
 }
 
-/// The table `told regress` prints.
+/// Why a run left no metric: its folder holds another run, its run.json's status (`failed: ...`),
+/// or else the last line of its log (`error: ...` when there is one).
+pub fn failure_cause(job: &Job) -> String {
+    if let Err(e) = sweep::state(job) {
+        return format!("{e:#}");
+    }
+    let status = std::fs::read_to_string(job.dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|h| h["status"].as_str().map(str::to_string));
+    if let Some(st) = status.as_deref().filter(|st| *st != "running" && *st != "complete") {
+        return st.to_string();
+    }
+    let log = sweep::log_path(job);
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().flat_map(|l| l.rsplit('\r').next()).map(str::trim).filter(|l| !l.is_empty()).collect();
+    let last = lines.iter().rev().find(|l| l.starts_with("error:")).or(lines.last());
+    match (last, status.as_deref()) {
+        (Some(l), _) => format!("{} (the end of {})", short(l), log.display()),
+        (None, Some("complete")) => format!("complete, but {} has no evaluation", job.dir.join("eval.csv").display()),
+        (None, Some(st)) => format!("{st}, and {} is empty", log.display()),
+        (None, None) => format!("it did not run: no run.json and no log in {}", job.dir.display()),
+    }
+}
+
+/// At most 300 characters of a log line.
+fn short(line: &str) -> String {
+    if line.chars().count() <= 300 { line.to_string() } else { format!("{}...", line.chars().take(297).collect::<String>()) }
+}
+
+/// The table `told regress` prints, with the cause of each missing value under it.
 pub fn table(verdicts: &[Verdict]) -> String {
     let f = |v: Option<f64>| v.map_or("missing".to_string(), |v| format!("{v:.1}"));
     let mut s = String::from("| check | metric | per seed | mean | threshold | result |\n|---|---|---|---|---|---|\n");
@@ -113,6 +145,14 @@ pub fn table(verdicts: &[Verdict]) -> String {
             v.threshold,
             if v.pass() { "pass" } else { "FAIL" }
         );
+    }
+    for v in verdicts {
+        for (seed, cause) in &v.causes {
+            s += &format!("\n{} seed {seed} missing: {cause}", v.name);
+        }
+    }
+    if verdicts.iter().any(|v| !v.causes.is_empty()) {
+        s += "\n";
     }
     s
 }
@@ -136,19 +176,24 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
             d
         }
     };
+    // What `told train` would refuse fails here, before any run starts.
+    for c in &checks {
+        sweep::check_algo_and_task(&c.algo, &c.task)
+            .and_then(|()| sweep::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).map(drop))
+            .with_context(|| format!("{}: check '{}'", spec.display(), c.name))?;
+    }
     let all: Vec<Job> = checks.iter().flat_map(|c| c.jobs(&out)).collect();
     let t0 = std::time::Instant::now();
     let outcomes = sweep::execute(&all, &RunOptions { jobs, ray: None, rerun: None, dry_run: false })?;
     let run_failures = sweep::report(&outcomes).err();
     let mut verdicts = Vec::new();
     for c in &checks {
-        let per_seed: Vec<Option<f64>> = c
-            .jobs(&out)
-            .iter()
-            .map(|j| told_core::results::read_eval_csv(&j.dir.join("eval.csv")).ok().and_then(|rows| metric_of(&rows, c.metric)))
-            .collect();
+        let jobs = c.jobs(&out);
+        let per_seed: Vec<Option<f64>> =
+            jobs.iter().map(|j| told_core::results::read_eval_csv(&j.dir.join("eval.csv")).ok().and_then(|rows| metric_of(&rows, c.metric))).collect();
         let value = if per_seed.iter().all(Option::is_some) { Some(per_seed.iter().flatten().sum::<f64>() / per_seed.len() as f64) } else { None };
-        verdicts.push(Verdict { name: c.name.clone(), per_seed, value, threshold: c.threshold, metric: c.metric });
+        let causes = jobs.iter().zip(&per_seed).filter(|(_, v)| v.is_none()).map(|(j, _)| (j.seed, failure_cause(j))).collect();
+        verdicts.push(Verdict { name: c.name.clone(), per_seed, value, threshold: c.threshold, metric: c.metric, causes });
     }
     println!("\nRegression checks ({}, runs in {}, {:.0} s). {}\n", spec.display(), out.display(), t0.elapsed().as_secs_f64(), file.description.trim());
     print!("{}", table(&verdicts));
@@ -181,12 +226,38 @@ mod tests {
         assert_eq!(metric_of(&rows, Metric::Best), Some(5.0));
         assert_eq!(metric_of(&[], Metric::Best), None);
         let v = [
-            Verdict { name: "a".into(), per_seed: vec![Some(2.0), Some(4.0)], value: Some(3.0), threshold: 2.5, metric: Metric::Best },
-            Verdict { name: "b".into(), per_seed: vec![None], value: None, threshold: 0.0, metric: Metric::Final },
+            Verdict { name: "a".into(), per_seed: vec![Some(2.0), Some(4.0)], value: Some(3.0), threshold: 2.5, metric: Metric::Best, causes: vec![] },
+            Verdict { name: "b".into(), per_seed: vec![None], value: None, threshold: 0.0, metric: Metric::Final, causes: vec![] },
         ];
         let t = table(&v);
         assert!(t.contains("| a | Best | 2.0 / 4.0 | 3.0 | 2.5 | pass |"), "{t}");
         assert!(t.contains("| b | Final | missing | missing | 0.0 | FAIL |"), "{t}");
+    }
+
+    #[test]
+    fn a_failed_run_shows_its_cause_under_the_table() {
+        let dir = std::env::temp_dir().join(format!("told-regress-cause-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let check: Check = toml::from_str(
+            "name = \"c\"\nalgo = \"random\"\ntask = \"Pendulum-v1\"\nseeds = [0, 1, 2]\nsteps = 10\nmetric = \"final\"\nthreshold = 0\n",
+        )
+        .unwrap();
+        let jobs = check.jobs(&dir);
+        // Seed 0: run.json says how it failed. Seed 1: it died before run.json; its log says why.
+        let agent = serde_json::to_value(sweep::run_config("tdmpc2", None, None, &[], 10).unwrap()).unwrap();
+        let head = serde_json::json!({"status": "failed: the value loss is NaN at env step 7", "config": {"algo": "random", "env": "Pendulum-v1", "seed": 0, "steps": 10, "preset": "tdmpc2", "agent": agent}});
+        std::fs::create_dir_all(&jobs[0].dir).unwrap();
+        std::fs::write(jobs[0].dir.join("run.json"), head.to_string()).unwrap();
+        std::fs::create_dir_all(&jobs[1].dir).unwrap();
+        std::fs::write(sweep::log_path(&jobs[1]), "starting\nerror: tdmpc2 needs a continuous (Box) action space\n\n").unwrap();
+        let causes: Vec<(u64, String)> = jobs.iter().map(|j| (j.seed, failure_cause(j))).collect();
+        let v = [Verdict { name: "c".into(), per_seed: vec![None; 3], value: None, threshold: 0.0, metric: Metric::Final, causes }];
+        let t = table(&v);
+        assert!(t.contains("| c | Final | missing / missing / missing | missing | 0.0 | FAIL |"), "{t}");
+        assert!(t.contains("c seed 0 missing: failed: the value loss is NaN at env step 7"), "{t}");
+        assert!(t.contains("c seed 1 missing: error: tdmpc2 needs a continuous (Box) action space (the end of"), "{t}");
+        assert!(t.contains("c seed 2 missing: it did not run"), "{t}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -197,6 +268,8 @@ mod tests {
         assert!(names.contains(&("told-zero", "CartPole-v1")) && names.contains(&("tdmpc2", "Pendulum-v1")), "{names:?}");
         for c in &file.check {
             assert!(!c.why.is_empty(), "{}: say how the threshold was chosen", c.name);
+            sweep::check_algo_and_task(&c.algo, &c.task).unwrap();
+            sweep::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).unwrap();
             for j in c.jobs(Path::new("/tmp")) {
                 j.train_args(false);
             }

@@ -127,11 +127,42 @@ impl Profile {
     }
 }
 
-/// Reads and checks a spec file.
+/// Reads and checks a spec file: every run of both profiles must be one `told train` accepts
+/// (algorithm, env id, preset, `set` keys and values), so that a bad spec fails here, under
+/// `--dry-run` too, and not inside a run's log.
 pub fn read_spec(path: &Path) -> anyhow::Result<Spec> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let spec: Spec = toml::from_str(&text).with_context(|| format!("{} is not a valid experiment spec (see benchmarks/README.md)", path.display()))?;
+    for profile in [Profile::Full, Profile::Quick] {
+        jobs(&spec, profile).with_context(|| format!("{} (--profile {})", path.display(), profile.name()))?;
+    }
     Ok(spec)
+}
+
+/// The `--algo` names `told train` accepts.
+fn algo_names() -> Vec<&'static str> {
+    use clap::ValueEnum;
+    crate::Algo::value_variants().iter().map(|a| a.name()).collect()
+}
+
+/// Refuses an algorithm or env id that `told train` would refuse: the error names the bad
+/// value, the close ones ("did you mean") and where the valid ones are.
+pub fn check_algo_and_task(algo: &str, task: &str) -> anyhow::Result<()> {
+    let names = algo_names();
+    if !names.contains(&algo) {
+        let close: Vec<String> = told_envs::closest(algo, names.iter().copied(), |n| 1.max(n.len() / 3)).iter().map(|n| format!("'{n}'")).collect();
+        let hint = if close.is_empty() { String::new() } else { format!(" (did you mean {}?)", close.join(" or ")) };
+        bail!("unknown algo '{algo}'{hint}; the algos are {}", names.join(", "));
+    }
+    // Named ids, and any gym:<ID> or dmc:<domain>-<task> (those are checked when their backend starts).
+    let named = told_envs::registry().iter().any(|e| e.id == task);
+    if !named && !task.starts_with("gym:") && !task.starts_with("dmc:") {
+        // Not a native id: `make` refuses it at once, with the close ids, without starting Python.
+        if let Err(e) = told_envs::make(task, &told_envs::EnvOptions::default()) {
+            bail!("{e}");
+        }
+    }
+    Ok(())
 }
 
 /// One run of a sweep.
@@ -244,6 +275,12 @@ pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
     let seeds = p.seeds.clone().context(need("seeds"))?;
     let steps = p.steps.context(need("steps"))?;
     let preset = p.preset.clone().unwrap_or_else(|| "tdmpc2".into());
+    Config::preset(&preset).with_context(|| format!("spec {}", spec.name))?;
+    for algo in &algos {
+        for task in &tasks {
+            check_algo_and_task(algo, task).with_context(|| format!("spec {}", spec.name))?;
+        }
+    }
     let out = PathBuf::from(p.out.clone().unwrap_or_else(|| format!("results/{}/{}", profile.name(), spec.name)));
     let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true }];
     let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
@@ -415,7 +452,8 @@ fn argv(job: &Job, resume: bool, rerun: Option<&Target>) -> Vec<String> {
     a
 }
 
-fn log_path(job: &Job) -> PathBuf {
+/// The log of a job's `told train` process (its stdout and stderr).
+pub fn log_path(job: &Job) -> PathBuf {
     job.dir.join("sweep.log")
 }
 
@@ -642,6 +680,35 @@ anything = "goes"
         let spec: Spec = toml::from_str("name = \"x\"\n[run]\nalgos = [\"tdmpc2\"]\ntasks = [\"Pendulum-v1\"]\nseeds = [0]\nsteps = 10\nset = [\"nope=1\"]\n").unwrap();
         let err = format!("{:#}", jobs(&spec, Profile::Full).unwrap_err());
         assert!(err.contains("nope"), "{err}");
+    }
+
+    #[test]
+    fn bad_algos_env_ids_presets_and_keys_fail_when_the_spec_is_read() {
+        let dir = std::env::temp_dir().join(format!("told-sweep-check-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let read = |name: &str, text: String| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            let e = format!("{:#}", read_spec(&path).unwrap_err());
+            assert!(e.contains(path.to_str().unwrap()) && e.contains("spec demo"), "{e}");
+            e
+        };
+        let e = read("algo.toml", SPEC.replace("algos = [\"tdmpc2\"]", "algos = [\"tdmpc3\"]"));
+        assert!(e.contains("unknown algo 'tdmpc3' (did you mean 'tdmpc2'?); the algos are random, tdmpc2, told, told-zero"), "{e}");
+        let e = read("env.toml", SPEC.replace("Pendulum-v1", "Pendulum-v2"));
+        assert!(e.contains("unknown env id 'Pendulum-v2' (did you mean Pendulum-v1") && e.contains("told envs"), "{e}");
+        // Only the quick profile's task is wrong: reading the spec still fails, naming the profile.
+        let e = read("quick.toml", SPEC.replace("seeds = [0, 1]\n", "seeds = [0, 1]\ntasks = [\"CartPol-v0\"]\n"));
+        assert!(e.contains("--profile quick") && e.contains("unknown env id 'CartPol-v0'"), "{e}");
+        let e = read("preset.toml", SPEC.replace("preset = \"cpu\"", "preset = \"cpuu\""));
+        assert!(e.contains("unknown preset 'cpuu'; the presets are"), "{e}");
+        let e = read("key.toml", SPEC.replace("quick_set = [\"utd=2\"]", "quick_set = [\"utdd=2\"]"));
+        assert!(e.contains("unknown config key 'utdd' (did you mean 'utd'?)"), "{e}");
+        // gym: and dmc: ids are not checked before their backend starts.
+        let path = dir.join("ok.toml");
+        std::fs::write(&path, SPEC.replace("Pendulum-v1", "dmc:cheetah-run")).unwrap();
+        read_spec(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -163,3 +163,116 @@ fn config_mistakes_are_explained() {
     let err = stderr(&o);
     assert!(err.contains("needs a continuous (Box) action space") && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn eval_refuses_zero_episodes() {
+    let o = told(&["eval", "--checkpoint", "nowhere", "--episodes", "0"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("'--episodes <EPISODES>'") && err.contains("at least 1"), "{err}");
+}
+
+#[test]
+fn non_finite_and_misspelt_config_values_name_the_key() {
+    for (set, want) in [("lr=nan", "bad value 'nan' for lr: expected a finite number"), ("tau=inf", "bad value 'inf' for tau: expected a finite number")] {
+        let o = told(&["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--preset", "cpu", "--steps", "10", "--set", set]);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains(want) && !stderr(&o).contains("invalid type"), "{}", stderr(&o));
+    }
+    let o = told(&["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--steps", "10", "--set", "horizn=3"]);
+    assert!(stderr(&o).contains("unknown config key 'horizn' (did you mean 'horizon'?)"), "{}", stderr(&o));
+}
+
+#[test]
+fn range_errors_name_the_one_key_and_the_value_passed() {
+    let o = told(&["train", "--algo", "told-zero", "--env", "CartPole-v0", "--preset", "zero", "--set", "simulations=-1", "--steps", "10"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("simulations = -1 is out of range: at least 1") && !err.contains("max_considered_actions"), "{err}");
+    let o = told(&["train", "--algo", "tdmpc2", "--env", "Pendulum-v1", "--preset", "cpu", "--eval-every", "0", "--eval-episodes", "1", "--steps", "10"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("eval_every = 0 is out of range: at least 1") && !err.contains("eval_episodes") && !err.contains("10"), "{err}");
+}
+
+#[test]
+fn negative_seeds_are_explained() {
+    for args in [
+        &["train", "--algo", "random", "--env", "Pendulum-v1", "--steps", "10", "--seed", "-1"][..],
+        &["rollout", "--env", "Pendulum-v1", "--seed", "-1"][..],
+        &["eval", "--checkpoint", "nowhere", "--seed", "-3"][..],
+    ] {
+        let o = told(args);
+        assert!(!o.status.success());
+        let err = stderr(&o);
+        assert!(err.contains("'--seed <SEED>'") && err.contains("seeds are non-negative integers"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_sweep_spec_with_a_bad_algo_or_env_fails_before_any_run() {
+    let dir = tmp("bad-spec");
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("bad.toml");
+    let runs = dir.join("runs");
+    let text = |algo: &str, task: &str| {
+        format!("name = \"bad\"\n[run]\nalgos = [\"{algo}\"]\ntasks = [\"{task}\"]\npreset = \"cpu\"\nseeds = [0]\nsteps = 10\nout = \"{}\"\n", runs.display())
+    };
+    for (algo, task, want) in [
+        ("told-zro", "CartPole-v1", "unknown algo 'told-zro' (did you mean 'told-zero'?); the algos are random, tdmpc2, told, told-zero"),
+        ("told-zero", "CartPole-v9", "unknown env id 'CartPole-v9' (did you mean CartPole-v0, CartPole-v1"),
+    ] {
+        std::fs::write(&spec, text(algo, task)).unwrap();
+        for extra in [&["--dry-run"][..], &["--jobs", "1"][..]] {
+            let mut args = vec!["sweep", spec.to_str().unwrap()];
+            args.extend(extra);
+            let o = told(&args);
+            assert!(!o.status.success());
+            let err = stderr(&o);
+            assert!(err.contains(spec.to_str().unwrap()) && err.contains(want), "{extra:?}: {err}");
+        }
+        assert!(!runs.exists(), "nothing ran");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn regress_shows_why_a_run_failed() {
+    let dir = tmp("regress-cause");
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("regression.toml");
+    // tdmpc2 on a discrete task: valid ids, refused inside the run.
+    std::fs::write(&spec, "[[check]]\nname = \"wrong space\"\nalgo = \"tdmpc2\"\ntask = \"CartPole-v1\"\npreset = \"cpu\"\nseeds = [0]\nsteps = 10\nmetric = \"best\"\nthreshold = 0\nwhy = \"a test\"\n").unwrap();
+    let runs = dir.join("runs");
+    let o = told(&["regress", "--spec", spec.to_str().unwrap(), "--out", runs.to_str().unwrap(), "--jobs", "1"]);
+    assert!(!o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("| wrong space | Best | missing | missing | 0.0 | FAIL |"), "{out}");
+    assert!(out.contains("wrong space seed 0 missing: error: tdmpc2 needs a continuous (Box) action space"), "{out}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn zero_jobs_are_refused() {
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/../../benchmarks/fig4a.toml");
+    for args in [&["sweep", spec, "--jobs", "0", "--dry-run"][..], &["regress", "--jobs", "0"][..]] {
+        let o = told(args);
+        assert!(!o.status.success());
+        let err = stderr(&o);
+        assert!(err.contains("'--jobs <JOBS>'") && err.contains("at least 1"), "{args:?}: {err}");
+        assert!(!err.contains("at a time"), "{err}");
+    }
+}
+
+#[test]
+fn eval_of_a_run_without_a_checkpoint_says_so() {
+    let dir = tmp("eval-no-ckpt");
+    std::fs::create_dir_all(&dir).unwrap();
+    let head = serde_json::json!({"status": "running", "config": {"algo": "tdmpc2", "env": "Pendulum-v1", "seed": 0, "preset": "cpu", "agent": {}}});
+    std::fs::write(dir.join("run.json"), head.to_string()).unwrap();
+    let o = told(&["eval", "--checkpoint", dir.to_str().unwrap(), "--episodes", "1"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("has no checkpoint to evaluate yet") && !err.contains("--resume"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -380,7 +380,7 @@ impl Config {
             _ => unreachable!("Config serialises to an object"),
         };
         let Some(current) = map.get(key) else {
-            return Err(Error::Config(format!("unknown config key '{key}'; the keys are: {}", Config::keys().join(", "))));
+            return Err(Error::Config(format!("unknown config key '{key}'{}; the keys are: {}", key_hint(key), Config::keys().join(", "))));
         };
         let bad = |what: &str| Error::Config(format!("bad value '{raw}' for {key}: expected {what}"));
         let optional = serde_json::to_value(Config::default()).ok().and_then(|d| d.get(key).cloned()) == Some(Value::Null);
@@ -388,7 +388,7 @@ impl Config {
         let value = match current {
             Value::Bool(_) => Value::Bool(raw.parse().map_err(|_| bad("true or false"))?),
             Value::Number(n) if n.is_u64() || n.is_i64() => Value::from(raw.parse::<i64>().map_err(|_| bad("an integer"))?),
-            Value::Number(_) => Value::from(raw.parse::<f64>().map_err(|_| bad("a number"))?),
+            Value::Number(_) => Value::from(finite(raw.parse::<f64>().map_err(|_| bad("a number"))?).ok_or_else(|| bad("a finite number"))?),
             Value::String(_) => Value::String(raw.to_string()),
             // Optional keys: null (derive it) or a number.
             Value::Null | Value::Array(_) | Value::Object(_) => {
@@ -397,12 +397,16 @@ impl Config {
                 } else if let Ok(i) = raw.parse::<u64>() {
                     Value::from(i)
                 } else {
-                    Value::from(raw.parse::<f64>().map_err(|_| bad("a number, or null to derive it"))?)
+                    let x = raw.parse::<f64>().map_err(|_| bad("a number, or null to derive it"))?;
+                    Value::from(finite(x).ok_or_else(|| bad("a finite number, or null to derive it"))?)
                 }
             }
         };
         map.insert(key.to_string(), value);
-        let mut next: Config = serde_json::from_value(Value::Object(map)).map_err(|e| bad(&e.to_string()))?;
+        let mut next: Config = serde_json::from_value(Value::Object(map)).map_err(|e| {
+            // Unsigned keys (buffer_size, eval_every, ...): serde's "expected u64" is not for users.
+            if raw.parse::<i64>().is_ok_and(|i| i < 0) { bad("a non-negative integer") } else { bad(&e.to_string()) }
+        })?;
         if key == "model_size" {
             next.set_model_size(next.model_size)?;
         }
@@ -497,8 +501,10 @@ impl Config {
         if !(self.min_std > 0.0 && self.min_std <= self.max_std) {
             return err("min_std", &format!("(0, max_std = {}]", self.max_std), &self.min_std);
         }
-        if self.eval_every < 1 || self.eval_episodes < 1 || self.log_every < 1 {
-            return err("eval_every, eval_episodes and log_every", "at least 1", &format!("{}, {}, {}", self.eval_every, self.eval_episodes, self.log_every));
+        for (k, v) in [("eval_every", self.eval_every), ("eval_episodes", self.eval_episodes as u64), ("log_every", self.log_every)] {
+            if v < 1 {
+                return err(k, "at least 1", &v);
+            }
         }
         if self.buffer_size < 1 {
             return err("buffer_size", "at least 1", &self.buffer_size);
@@ -516,14 +522,23 @@ impl Config {
         if !(self.gumbel_value_scale > 0.0 && self.gumbel_value_scale.is_finite()) {
             return err("gumbel_value_scale", "a positive number", &self.gumbel_value_scale);
         }
-        if self.simulations < 1 || self.max_considered_actions < 1 {
-            return err("simulations and max_considered_actions", "at least 1", &format!("{}, {}", self.simulations, self.max_considered_actions));
+        for (k, v) in [("simulations", self.simulations), ("max_considered_actions", self.max_considered_actions)] {
+            if v < 1 {
+                return err(k, "at least 1", &v);
+            }
         }
-        if !(0.0..=1.0).contains(&self.dirichlet_fraction) || self.dirichlet_alpha <= 0.0 {
-            return err("dirichlet_fraction", "[0, 1] with dirichlet_alpha > 0", &self.dirichlet_fraction);
+        if !(0.0..=1.0).contains(&self.dirichlet_fraction) {
+            return err("dirichlet_fraction", "[0, 1]", &self.dirichlet_fraction);
         }
-        if self.visit_temperature_start < 0.0 || self.visit_temperature_end < 0.0 || self.c1 <= 0.0 || self.c2 <= 0.0 || self.teacher_coef < 0.0 {
-            return err("visit temperatures, c1, c2 and teacher_coef", "non-negative (c1, c2 positive)", &"");
+        for (k, v) in [("dirichlet_alpha", self.dirichlet_alpha), ("c1", self.c1), ("c2", self.c2)] {
+            if !(v > 0.0) {
+                return err(k, "a positive number", &v);
+            }
+        }
+        for (k, v) in [("visit_temperature_start", self.visit_temperature_start), ("visit_temperature_end", self.visit_temperature_end), ("teacher_coef", self.teacher_coef)] {
+            if !(v >= 0.0) {
+                return err(k, "a number >= 0", &v);
+            }
         }
         Ok(())
     }
@@ -536,6 +551,23 @@ impl Config {
         let seed_steps = self.seed_steps.unwrap_or_else(|| 1000.max(5 * episode_length as u64));
         let iterations = self.iterations + if action_dim >= 20 { 2 } else { 0 };
         Derived { discount, seed_steps, iterations, episode_length, action_dim }
+    }
+}
+
+/// `x` if it is finite (JSON, and so a Config, has no NaN or infinity).
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// " (did you mean 'horizon'?)" for a misspelt config key, or nothing when no key is close.
+fn key_hint(key: &str) -> String {
+    let keys = Config::keys();
+    let close = told_envs::closest(key, keys.iter().map(String::as_str), |k| 1.max(k.len() / 3));
+    if close.is_empty() {
+        String::new()
+    } else {
+        let quoted: Vec<String> = close.iter().map(|k| format!("'{k}'")).collect();
+        format!(" (did you mean {}?)", quoted.join(" or "))
     }
 }
 
@@ -635,5 +667,52 @@ mod tests {
         // Long episodes clip at 0.995; short ones at 0.95.
         assert_eq!(c.derive(1600, 4).discount, 0.995);
         assert_eq!(c.derive(10, 1).discount, 0.95);
+    }
+
+    #[test]
+    fn non_finite_numbers_are_refused_naming_the_key() {
+        let mut c = Config::default();
+        for (set, key) in [("lr=nan", "lr"), ("lr=inf", "lr"), ("vmin=-inf", "vmin"), ("c1=1e400", "c1"), ("tau=NaN", "tau")] {
+            let e = c.set(set).unwrap_err().to_string();
+            assert!(e.contains(&format!("for {key}: expected a finite number")) && !e.contains("invalid type"), "{set}: {e}");
+        }
+        let e = c.set("discount=nan").unwrap_err().to_string();
+        assert!(e.contains("for discount: expected a finite number, or null to derive it"), "{e}");
+        let e = c.set("eval_every=-1").unwrap_err().to_string();
+        assert!(e.contains("for eval_every: expected a non-negative integer"), "{e}");
+        assert_eq!(c, Config::default());
+    }
+
+    #[test]
+    fn unknown_keys_get_a_did_you_mean() {
+        let mut c = Config::default();
+        let e = c.set("horizn=5").unwrap_err().to_string();
+        assert!(e.contains("unknown config key 'horizn' (did you mean 'horizon'?); the keys are:"), "{e}");
+        let e = c.set("Simulation=5").unwrap_err().to_string();
+        assert!(e.contains("(did you mean 'simulations'?)"), "{e}");
+        let e = c.set("learning_rate=1e-3").unwrap_err().to_string();
+        assert!(e.contains("unknown config key 'learning_rate'; the keys are:") && !e.contains("did you mean"), "{e}");
+    }
+
+    #[test]
+    fn range_errors_name_one_key_and_its_value() {
+        let mut c = Config::preset("zero").unwrap();
+        let e = c.set("simulations=-1").unwrap_err().to_string();
+        assert_eq!(e, "simulations = -1 is out of range: at least 1");
+        let e = c.set("max_considered_actions=0").unwrap_err().to_string();
+        assert!(e.contains("max_considered_actions = 0 is out of range: at least 1") && !e.contains("simulations"), "{e}");
+        // eval_every=0 with eval_episodes=1: the message is about eval_every alone.
+        let e = c.apply(&["eval_episodes=1", "eval_every=0"]).unwrap_err().to_string();
+        assert!(e.contains("eval_every = 0 is out of range: at least 1") && !e.contains("eval_episodes") && !e.contains("10"), "{e}");
+        let e = c.set("eval_episodes=0").unwrap_err().to_string();
+        assert!(e.contains("eval_episodes = 0 is out of range: at least 1"), "{e}");
+        let e = c.set("log_every=0").unwrap_err().to_string();
+        assert!(e.contains("log_every = 0 is out of range: at least 1"), "{e}");
+        let e = c.set("teacher_coef=-1").unwrap_err().to_string();
+        assert!(e.contains("teacher_coef = -1 is out of range: a number >= 0"), "{e}");
+        let e = c.set("c2=0").unwrap_err().to_string();
+        assert!(e.contains("c2 = 0 is out of range: a positive number"), "{e}");
+        let e = c.set("dirichlet_alpha=0").unwrap_err().to_string();
+        assert!(e.contains("dirichlet_alpha = 0 is out of range: a positive number"), "{e}");
     }
 }

@@ -20,6 +20,9 @@ pub enum Error {
     /// [`Error::in_env`]).
     #[error("{}: the {what} at env step {step} is {value}; the run stopped before storing it (the last good checkpoint is kept)", env_label(.env))]
     NonFiniteData { env: String, what: String, value: f64, step: u64 },
+    /// A stop was requested (SIGINT, SIGTERM); the run checkpointed at env step `step`.
+    #[error("interrupted at env step {step} (checkpointed there; --resume goes on)")]
+    Interrupted { step: u64 },
 }
 
 fn env_label(env: &str) -> &str {

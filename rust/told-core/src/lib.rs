@@ -2,6 +2,7 @@
 
 pub mod agent;
 pub mod buffer;
+pub mod checkpoint;
 pub mod config;
 pub mod draws;
 mod error;
@@ -9,6 +10,7 @@ pub mod eval;
 pub mod frozen;
 pub mod kernels;
 pub mod layers;
+pub mod lock;
 pub mod math;
 pub mod optim;
 pub mod planner;

@@ -1,18 +1,29 @@
 //! The training loop: act, step, observe, update; evaluate every `eval_every` env steps;
 //! checkpoint at episode ends; resume from the last checkpoint.
 //!
+//! Checkpoints ([`crate::checkpoint`]) are written at the step-0 evaluation and then at the
+//! first episode end after each evaluation, after every `checkpoint_every` env steps, and
+//! after `checkpoint_minutes` of wall time since the last one, whichever comes first; and at
+//! the end of the run when it ends an episode. A killed run so loses at most the work since
+//! the last of those: bounded by an evaluation interval or `checkpoint_minutes`, plus the
+//! episode in progress. A stop request ([`TrainOptions::stop`], set by `told train`'s SIGINT
+//! and SIGTERM handler) finishes the episode in progress, checkpoints and returns
+//! [`crate::Error::Interrupted`].
+//!
 //! Every source of randomness is a pure function of the run seed and a counter that the
 //! checkpoint holds (training episode k resets with seed `train_seed(seed, k)`, evaluation
 //! j's episodes with `eval_seed(seed, j, i)`, the agent reseeds from its own counters), so a
 //! run stopped and resumed writes the same rows as one that ran through (CPU, one thread).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::{Deserialize, Serialize};
-use serde_json::json;
+use serde_json::{Value, json};
 use told_envs::Env;
 
 use crate::agent::{Agent, Transition};
+use crate::checkpoint::{self, Which};
 use crate::eval::{derive_seed, eval_seed, evaluate};
 use crate::progress::Progress;
 use crate::results::{EvalRow, RunWriter, read_eval_csv, write_atomic};
@@ -30,7 +41,24 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Checkpoint at the first episode end after every this many env steps (0: only at the end).
     pub checkpoint_every: u64,
+    /// Checkpoint at the first episode end after this many minutes of wall time since the
+    /// last checkpoint (the bound on what a crash loses; 0: no wall-time checkpoints).
+    pub checkpoint_minutes: f64,
+    /// The run's identity, written into every checkpoint ([`crate::checkpoint`]).
+    pub identity: Value,
+    /// Set to ask the loop to stop at the next episode end (checkpointed).
+    pub stop: Option<&'static AtomicBool>,
 }
+
+impl TrainOptions {
+    /// Options with no wall-time checkpoints, no identity and no stop flag.
+    pub fn new(steps: u64, eval_every: u64, eval_episodes: usize, seed: u64, checkpoint_every: u64) -> Self {
+        TrainOptions { steps, eval_every, eval_episodes, seed, checkpoint_every, checkpoint_minutes: 0.0, identity: Value::Null, stop: None }
+    }
+}
+
+/// The default of [`TrainOptions::checkpoint_minutes`] for `told train`.
+pub const CHECKPOINT_MINUTES: f64 = 10.0;
 
 /// The seed of training episode `episode`.
 pub fn train_seed(run_seed: u64, episode: u64) -> u64 {
@@ -74,42 +102,6 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     out
 }
 
-/// The checkpoint folder of a run.
-pub fn checkpoint_dir(run_dir: &Path) -> PathBuf {
-    run_dir.join("checkpoint")
-}
-
-/// Writes a checkpoint atomically: into `checkpoint.tmp`, then swapped in for `checkpoint`.
-pub fn save_checkpoint(agent: &dyn Agent, run_dir: &Path, state: &LoopState) -> crate::Result<()> {
-    let dir = checkpoint_dir(run_dir);
-    let tmp = run_dir.join("checkpoint.tmp");
-    let old = run_dir.join("checkpoint.old");
-    let io = |e: std::io::Error| crate::Error::Config(format!("writing the checkpoint in {}: {e}", run_dir.display()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(io)?;
-    agent.save(&tmp)?;
-    write_atomic(&tmp.join("loop.json"), serde_json::to_string(state).expect("serialisable").as_bytes())?;
-    let _ = std::fs::remove_dir_all(&old);
-    if dir.exists() {
-        std::fs::rename(&dir, &old).map_err(io)?;
-    }
-    std::fs::rename(&tmp, &dir).map_err(io)?;
-    let _ = std::fs::remove_dir_all(&old);
-    Ok(())
-}
-
-/// Loads the run's last checkpoint into `agent`; returns where the loop stood.
-pub fn load_checkpoint(agent: &mut dyn Agent, run_dir: &Path) -> crate::Result<LoopState> {
-    let dir = checkpoint_dir(run_dir);
-    // A crash between the two renames leaves the previous checkpoint as checkpoint.old.
-    let dir = if dir.exists() { dir } else { run_dir.join("checkpoint.old") };
-    let text = std::fs::read_to_string(dir.join("loop.json"))
-        .map_err(|e| crate::Error::Config(format!("no checkpoint to resume in {} ({e}); start the run without --resume", run_dir.display())))?;
-    let state: LoopState = serde_json::from_str(&text).map_err(|e| crate::Error::Config(format!("{}: {e}", dir.display())))?;
-    agent.load(&dir)?;
-    Ok(state)
-}
-
 /// Drops rows written after the checkpoint (they are recomputed identically on resume).
 fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
     let eval_path = run_dir.join("eval.csv");
@@ -139,11 +131,14 @@ fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
     Ok(())
 }
 
-/// Prepares a resume: loads the checkpoint and trims the rows written after it. Call before
-/// reopening the run folder with [`RunWriter::create`] (resume = true).
-pub fn prepare_resume(agent: &mut dyn Agent, run_dir: &Path) -> crate::Result<LoopState> {
-    let state = load_checkpoint(agent, run_dir)?;
+/// Prepares a resume: loads the checkpoint `which` (checked, and checked to belong to the run
+/// `identity` but for the keys in `skip`), trims the rows written after it and drops a stale
+/// final state. Call before reopening the run folder with [`RunWriter::create`] (resume =
+/// true).
+pub fn prepare_resume(agent: &mut dyn Agent, run_dir: &Path, which: Which, identity: &Value, skip: &[&str]) -> crate::Result<LoopState> {
+    let state = checkpoint::load(agent, run_dir, which, identity, skip)?;
     truncate_after(run_dir, state.step)?;
+    let _ = std::fs::remove_dir_all(checkpoint::final_dir(run_dir));
     Ok(state)
 }
 
@@ -184,13 +179,26 @@ pub fn train(
         Ok(())
     };
 
+    let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+    let mut last_ckpt = std::time::Instant::now();
+    let save = |agent: &dyn Agent, state: &LoopState, times: &mut PhaseTimes, last: &mut std::time::Instant| -> crate::Result<()> {
+        timed(&mut times.checkpoint, || checkpoint::save(agent, &run_dir, state, &opts.identity))?;
+        *last = std::time::Instant::now();
+        Ok(())
+    };
     if state.step == 0 && state.evals == 0 {
         eval_at(agent, 0, &mut state, writer, progress, &mut times)?;
+        save(agent, &state, &mut times, &mut last_ckpt)?;
+    }
+    if stop_requested() {
+        return Err(crate::Error::Interrupted { step: state.step });
     }
     let mut obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
     let mut t0 = true;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
     let mut next_ckpt = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
+    let mut evals_at_ckpt = state.evals;
+    let mut told_stop = false;
     progress.begin(state.step);
     while state.step < opts.steps {
         let step = state.step + 1;
@@ -224,13 +232,36 @@ pub fn train(
         if step.is_multiple_of(opts.eval_every) || step == opts.steps {
             eval_at(agent, step, &mut state, writer, progress, &mut times)?;
         }
+        let stopping = stop_requested();
+        if stopping && !episode_end && !told_stop {
+            told_stop = true;
+            eprintln!("\nstopping: finishing this episode to checkpoint it (interrupt again to stop at once; the run then resumes from its last checkpoint)");
+        }
         if episode_end {
-            if step >= next_ckpt {
-                timed(&mut times.checkpoint, || save_checkpoint(agent, &run_dir, &state))?;
-                next_ckpt = (step / opts.checkpoint_every + 1) * opts.checkpoint_every;
+            let due = step >= next_ckpt
+                || state.evals > evals_at_ckpt
+                || (opts.checkpoint_minutes > 0.0 && last_ckpt.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes)
+                || step == opts.steps
+                || stopping;
+            if due {
+                save(agent, &state, &mut times, &mut last_ckpt)?;
+                evals_at_ckpt = state.evals;
+                if opts.checkpoint_every > 0 {
+                    next_ckpt = (step / opts.checkpoint_every + 1) * opts.checkpoint_every;
+                }
             }
-            obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
-            t0 = true;
+            if stopping && step < opts.steps {
+                progress.finish(step);
+                return Err(crate::Error::Interrupted { step });
+            }
+            if step < opts.steps {
+                obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
+                t0 = true;
+            }
+        } else if step == opts.steps {
+            // The run ends inside an episode: its final state is kept for evaluation, and the
+            // checkpoint stays at the last episode end, where a longer run would go on.
+            timed(&mut times.checkpoint, || checkpoint::save_final(agent, &run_dir, &state, &opts.identity))?;
         }
         progress.update(step, false);
     }

@@ -8,6 +8,7 @@ use told_core::agent::{Agent, TdMpc2};
 use told_core::config::Config;
 use told_core::progress::Progress;
 use told_core::results::{RunWriter, read_eval_csv};
+use told_core::checkpoint::Which;
 use told_core::train::{LoopState, TrainOptions, prepare_resume, train};
 use told_envs::{Env, EnvOptions, UnitActions};
 
@@ -42,9 +43,9 @@ fn run(dir: &Path, cfg: &Config, steps: u64, resume: bool) {
     let mut env = pendulum();
     let mut evals: Vec<Box<dyn Env>> = (0..cfg.eval_episodes).map(|_| pendulum()).collect();
     let mut agent = TdMpc2::new(cfg.clone(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
-    let state = if resume { prepare_resume(&mut agent, dir).unwrap() } else { LoopState::default() };
+    let state = if resume { prepare_resume(&mut agent, dir, Which::Latest, &serde_json::Value::Null, &[]).unwrap() } else { LoopState::default() };
     let mut w = RunWriter::create(dir, json!({"seed": 7}), resume).unwrap();
-    let opts = TrainOptions { steps, eval_every: cfg.eval_every, eval_episodes: cfg.eval_episodes, seed: 7, checkpoint_every: cfg.checkpoint_every };
+    let opts = TrainOptions::new(steps, cfg.eval_every, cfg.eval_episodes, 7, cfg.checkpoint_every);
     let mut p = Progress::new("test", steps, true);
     train(&mut agent, env.as_mut(), &mut evals, &opts, state, &mut w, &mut p).unwrap();
 }
@@ -86,8 +87,8 @@ fn resume_without_a_checkpoint_says_so() {
     let dir = tmp("none");
     std::fs::create_dir_all(&dir).unwrap();
     let mut agent = TdMpc2::new(tiny(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
-    let err = prepare_resume(&mut agent, &dir).unwrap_err().to_string();
-    assert!(err.contains("no checkpoint") && err.contains("without --resume"), "{err}");
+    let err = prepare_resume(&mut agent, &dir, Which::Latest, &serde_json::Value::Null, &[]).unwrap_err().to_string();
+    assert!(err.contains("has no checkpoint yet"), "{err}");
 }
 
 #[test]
@@ -175,7 +176,7 @@ fn a_non_finite_observation_or_reward_stops_the_run_naming_env_step_and_value() 
         let mut evals: Vec<Box<dyn Env>> = (0..cfg.eval_episodes).map(|_| pendulum()).collect();
         let mut agent = TdMpc2::new(cfg.clone(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
         let mut w = RunWriter::create(&dir, json!({"seed": 7}), false).unwrap();
-        let opts = TrainOptions { steps: 100, eval_every: 100, eval_episodes: cfg.eval_episodes, seed: 7, checkpoint_every: 1000 };
+        let opts = TrainOptions::new(100, 100, cfg.eval_episodes, 7, 1000);
         let mut p = Progress::new("test", 100, true);
         let err = train(&mut agent, &mut env, &mut evals, &opts, LoopState::default(), &mut w, &mut p).unwrap_err();
         assert!(matches!(err, told_core::Error::NonFiniteData { .. }), "{err:?}");

@@ -14,7 +14,7 @@ mod registry;
 mod space;
 mod wrappers;
 
-pub use registry::{EnvInfo, EnvOptions, make, registry, suggest};
+pub use registry::{EnvInfo, EnvOptions, closest, make, registry, suggest};
 pub use space::{Action, Space};
 pub use wrappers::UnitActions;
 

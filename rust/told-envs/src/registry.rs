@@ -89,14 +89,22 @@ fn hint(id: &str) -> String {
 
 /// Named ids close to `id` (case-insensitive edit distance), closest first.
 pub fn suggest(id: &str) -> Vec<&'static str> {
-    let lower = id.to_lowercase();
-    let mut scored: Vec<(usize, &'static str)> = registry()
+    let ids: Vec<&'static str> = registry().into_iter().map(|e| e.id).collect();
+    closest(id, ids, |e| 3.max(e.len() / 3))
+}
+
+/// The "did you mean" helper: the (at most 4) candidates within `max_distance(candidate)`
+/// edits of `word` (case-insensitive edit distance), closest first. [`suggest`] uses it for
+/// env ids; told-core for config keys.
+pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>, max_distance: impl Fn(&str) -> usize) -> Vec<&'a str> {
+    let lower = word.to_lowercase();
+    let mut scored: Vec<(usize, &'a str)> = candidates
         .into_iter()
-        .map(|e| (edit_distance(&lower, &e.id.to_lowercase()), e.id))
-        .filter(|(d, e)| *d <= 3.max(e.len() / 3))
+        .map(|c| (edit_distance(&lower, &c.to_lowercase()), c))
+        .filter(|(d, c)| *d <= max_distance(c))
         .collect();
     scored.sort();
-    scored.into_iter().take(4).map(|(_, e)| e).collect()
+    scored.into_iter().take(4).map(|(_, c)| c).collect()
 }
 
 fn edit_distance(a: &str, b: &str) -> usize {
@@ -130,6 +138,13 @@ mod tests {
     #[test]
     fn far_ids_get_no_suggestion() {
         assert!(suggest("SpaceInvadersNoFrameskip-v4").is_empty());
+    }
+
+    #[test]
+    fn closest_ranks_any_candidates() {
+        let keys = ["horizon", "lr", "iterations", "num_elites"];
+        assert_eq!(closest("Horizn", keys, |k| 1.max(k.len() / 3)), ["horizon"]);
+        assert!(closest("learning_rate", keys, |k| 1.max(k.len() / 3)).is_empty());
     }
 
     #[test]

@@ -357,7 +357,9 @@ pub fn state(job: &Job) -> anyhow::Result<State> {
     }
     if head["status"] == "complete" {
         Ok(State::Done)
-    } else if job.dir.join("checkpoint").join("loop.json").exists() {
+    } else if job.dir.join("checkpoint").join("loop.json").exists() || told_core::checkpoint::find(&job.dir, told_core::checkpoint::Which::Latest).is_some() {
+        // Resumed, never restarted: `told train --resume` checks the checkpoint (and refuses
+        // a damaged one, or one of another run) and goes on from it.
         Ok(State::Resume)
     } else {
         Ok(State::Fresh)
@@ -726,6 +728,11 @@ anything = "goes"
         assert_eq!(status_of(&job)["state"], "start");
         std::fs::write(job.dir.join("checkpoint/loop.json"), "{}").unwrap();
         assert_eq!(state(&job).unwrap(), State::Resume);
+        // A crash between a save's two renames leaves only checkpoint.prev: still resumed.
+        std::fs::rename(job.dir.join("checkpoint"), job.dir.join("checkpoint.prev")).unwrap();
+        std::fs::write(job.dir.join("checkpoint.prev/checksums.json"), "{}").unwrap();
+        assert_eq!(state(&job).unwrap(), State::Resume);
+        std::fs::rename(job.dir.join("checkpoint.prev"), job.dir.join("checkpoint")).unwrap();
         head["status"] = json!("complete");
         std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
         assert_eq!(state(&job).unwrap(), State::Done);

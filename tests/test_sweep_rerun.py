@@ -55,7 +55,9 @@ def test_sweep_skips_complete_runs_restarts_broken_ones_and_reports_conflicts(tm
     # (here: seed 2 made with 50 steps) is reported and left alone, and the sweep fails.
     run1 = tmp_path / "runs/default/seed_1/run.json"
     run1.write_text(run1.read_text().replace('"status": "complete"', '"status": "running"'))
-    shutil.rmtree(tmp_path / "runs/default/seed_1/checkpoint", ignore_errors=True)
+    # (Both checkpoints gone: with checkpoint.prev alone it would be resumed.)
+    for ckpt in ("checkpoint", "checkpoint.prev"):
+        shutil.rmtree(tmp_path / f"runs/default/seed_1/{ckpt}", ignore_errors=True)
     run2 = tmp_path / "runs/default/seed_2/run.json"
     head = json.loads(run2.read_text())
     head["config"]["steps"] = 50

@@ -102,9 +102,23 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     out
 }
 
+/// Drops a last line that was cut short (no newline: a write the machine did not finish).
+fn drop_partial_line(path: &Path) -> crate::Result<()> {
+    if let Ok(text) = std::fs::read_to_string(path)
+        && !text.is_empty()
+        && !text.ends_with('\n')
+    {
+        let keep = text.rfind('\n').map_or(0, |i| i + 1);
+        write_atomic(path, &text.as_bytes()[..keep])?;
+    }
+    Ok(())
+}
+
 /// Drops rows written after the checkpoint (they are recomputed identically on resume).
 fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
     let eval_path = run_dir.join("eval.csv");
+    drop_partial_line(&eval_path)?;
+    drop_partial_line(&run_dir.join("train.jsonl"))?;
     if eval_path.exists() {
         let rows = read_eval_csv(&eval_path)?;
         let text = std::fs::read_to_string(&eval_path).unwrap_or_default();

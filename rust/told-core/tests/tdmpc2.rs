@@ -63,6 +63,11 @@ fn resume_reproduces_an_uninterrupted_run() {
     // B stops at 500 (mid-episode, after the checkpoint at the episode end of step 400),
     // then resumes to 600: the rows past the checkpoint are recomputed.
     run(&b, &cfg, 500, false);
+    // As if the machine had died in the middle of writing a row: a last line cut short.
+    for (file, partial) in [("eval.csv", "600,-12"), ("train.jsonl", "{\"step\": 6")] {
+        use std::io::Write;
+        std::fs::OpenOptions::new().append(true).open(b.join(file)).unwrap().write_all(partial.as_bytes()).unwrap();
+    }
     run(&b, &cfg, 600, true);
     let (ra, rb) = (rows_without_wall_time(&a), rows_without_wall_time(&b));
     assert_eq!(ra.len(), 4, "{ra:?}");

@@ -6,8 +6,8 @@ Reads one JSON request on stdin and writes one JSON answer on stdout. Tensors ar
 
 What each part follows (file:lines at e9f5932):
 
-- `NormedLinear`, `SimNorm`, `mlp`, `enc`: common/layers.py (NormedLinear 97-125, SimNorm
-  80-94, mlp 121-134 of the file's second half: `mlp()` and `enc()`).
+- `NormedLinear`, `mlp`, `enc`: common/layers.py (`NormedLinear` with its dropout made a given
+  mask, `mlp()`, `enc()`); `SimNorm` from tests/torch_oracle.py, the same transcription.
 - `WorldModel`: common/world_model.py; `encode` 103-112, `next` 114-121, `reward` 123-130,
   `termination` 132-141, `pi` 144-184 (the scaled entropy at 166-182), `Q` 186-216,
   `soft_update_target_Q` 82-86. The Q ensemble (`layers.Ensemble`, a `torch.vmap` over the
@@ -106,7 +106,7 @@ class Draws:
 # tests/torch_oracle.py, and gumbel_softmax_sample.
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from torch_oracle import gaussian_logprob, log_std, soft_ce, squash, two_hot_inv  # noqa: E402
+from torch_oracle import SimNorm, gaussian_logprob, log_std, soft_ce, squash, two_hot_inv  # noqa: E402
 
 
 def gumbel_softmax_sample(p, exponential, temperature=1.0, dim=0):
@@ -120,18 +120,6 @@ def gumbel_softmax_sample(p, exponential, temperature=1.0, dim=0):
 
 # ---------------------------------------------------------------------------------------
 # common/layers.py
-
-class SimNorm(nn.Module):
-    def __init__(self, dim):
-        super().__init__()
-        self.dim = dim
-
-    def forward(self, x):
-        shp = x.shape
-        x = x.view(*shp[:-1], -1, self.dim)
-        x = F.softmax(x, dim=-1)
-        return x.view(*shp)
-
 
 class NormedLinear(nn.Linear):
     """Linear -> dropout -> LayerNorm -> act. `nn.Dropout` becomes a multiply by `self.mask`

@@ -52,7 +52,7 @@ pub fn envs(steps: u64, out: &Path, python: Option<PathBuf>) -> anyhow::Result<(
         eprintln!("native    {id:<26} {rate:>12.0} steps/s");
         native.insert(id.to_string(), json!(rate));
     }
-    let py = python.unwrap_or_else(told_envs::oracle::project_python);
+    let py = python.unwrap_or_else(told_envs::pyscript::project_python);
     eprintln!("gymnasium (timing with {}) ...", py.display());
     let output = std::process::Command::new(&py)
         .args(["-c", GYM_TIMER, &serde_json::to_string(&ids)?, &steps.min(50_000).to_string()])
@@ -87,17 +87,17 @@ const EVAL_ROOTS: usize = 10;
 /// matmul rate measured in the same run.
 pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, out: &Path) -> anyhow::Result<()> {
     use told_core::agent::{Agent, TdMpc2, Transition};
-    use told_core::config::Config;
+    use told_core::config::{Config, Resolved, Task};
     tch::set_num_threads(1);
     let gflops = matmul_gflops();
     eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
     tch::set_num_threads(threads.max(1));
     let mut rows = Vec::new();
     for preset in presets {
-        let mut cfg = Config::preset(preset)?;
-        cfg.seed_steps = Some(0);
+        let cfg = Config::for_run(preset, &["seed_steps=0", "mpc=true"], None)?;
         let (obs_dim, action_dim) = (3usize, 1usize);
-        let mut agent = TdMpc2::new(cfg.clone(), obs_dim, action_dim, 200, 0, tch::Device::Cpu)?;
+        let task = Task { obs_dim, action_dim, discrete: false, episode_length: 200 };
+        let mut agent = TdMpc2::new(Resolved::new(cfg.clone(), task)?, 0, tch::Device::Cpu)?;
         // Fill the buffer with a random episode so updates can sample.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut obs: Vec<f32> = vec![0.0; obs_dim];
@@ -117,22 +117,20 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
         };
         let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates)?;
         let o = obs.clone();
-        agent.cfg.mpc = true;
-        let mppi = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions)?;
+        let mppi = time(&mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) }, actions)?;
         // One evaluation step: the plans of 10 evaluation episodes in one batched call.
         let roots: Vec<&[f32]> = vec![o.as_slice(); EVAL_ROOTS];
-        let mppi_eval = time(&mut || { let _ = agent.act_tensor(&roots, &[false; EVAL_ROOTS], true); Ok(()) }, actions)?;
-        agent.cfg.mpc = false;
-        let pol = time(&mut || { let _ = agent.act_tensor(&[&o], &[false], false); Ok(()) }, actions * 10)?;
+        let mppi_eval = time(&mut || { let _ = agent.plan(&roots, &[false; EVAL_ROOTS], true); Ok(()) }, actions)?;
+        let pol = time(&mut || { let _ = agent.prior(&[&o], false); Ok(()) }, actions * 10)?;
         eprintln!(
             "preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms ({EVAL_ROOTS} roots: {:>7.1} ms)  policy action {:>6.2} ms",
-            agent.model.num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, mppi_eval * 1e3, pol * 1e3
+            agent.learner().model().num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, mppi_eval * 1e3, pol * 1e3
         );
         // Each figure also in units of one 512x512x512 fp32 matmul at the rate measured above,
         // which compares across machines (the official code's figures were taken at ~50 GFLOP/s).
         let unit_ms = 2.0 * 512f64.powi(3) / (gflops * 1e9) * 1e3;
         rows.push(json!({
-            "preset": preset, "model_size": cfg.model_size, "num_params": agent.model.num_params(),
+            "preset": preset, "model_size": cfg.model_size, "num_params": agent.learner().model().num_params(),
             "update_ms": upd * 1e3, "updates_per_s": 1.0 / upd, "mppi_action_ms": mppi * 1e3, "policy_action_ms": pol * 1e3,
             "mppi_eval_step_ms": mppi_eval * 1e3, "eval_roots": EVAL_ROOTS,
             "update_in_matmul_units": upd * 1e3 / unit_ms, "mppi_action_in_matmul_units": mppi * 1e3 / unit_ms,
@@ -173,17 +171,19 @@ pub fn matmul_gflops() -> f64 {
 /// (what TOLD-ZERO searches with on the CPU) and in libtorch. Root-simulations per second
 /// (one per root per simulation).
 pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, out: &Path) -> anyhow::Result<()> {
-    use told_core::config::Config;
-    use told_core::planner::mcts::{self, SearchConfig, SearchKind};
+    use told_core::config::{Config, Resolved, Task};
+    use told_core::planner::mcts;
     use told_core::world_model::WorldModel;
     tch::set_num_threads(1);
     let mut rows = Vec::new();
-    for (name, kind) in [("puct", SearchKind::Puct), ("gumbel", SearchKind::Gumbel(Default::default()))] {
-        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, kind);
-        let mut cfg = Config::preset("1")?;
-        cfg.apply(&["enc_dim=128", "mlp_dim=128", "latent_dim=128"])?;
+    for name in ["puct", "gumbel"] {
+        // The zero preset's search with a latent-128 model.
+        let set = [format!("search={name}"), format!("simulations={simulations}"), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
+        let cfg = Config::for_run("zero", &set, None)?;
+        let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
+        let scfg = Resolved::new(cfg.clone(), task)?.search();
+        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, scfg.kind);
         let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
-        let scfg = SearchConfig { num_simulations: simulations, kind, ..SearchConfig::default() };
         let obs = tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu));
         let z = tch::no_grad(|| model.encode(&obs));
         let _ = tch::no_grad(|| mcts::search(&model, &z, &scfg, None, None));
@@ -193,7 +193,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         }
         let with_model = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
         // The same model frozen into plain Rust (what TOLD-ZERO searches with on the CPU).
-        let frozen = told_core::frozen::FrozenModel::new(&model);
+        let frozen = told_core::inference::FrozenModel::new(&model);
         let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
         let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
         let t0 = Instant::now();

@@ -11,8 +11,8 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
-use told_core::agent::{Agent, AgentKind, RandomAgent, TdMpc2};
-use told_core::config::Config;
+use told_core::agent::{self, Agent, RandomAgent};
+use told_core::config::{Config, Resolved, Task};
 use told_core::progress::Progress;
 use told_core::results::RunWriter;
 use told_core::train::{LoopState, TrainOptions, train};
@@ -143,8 +143,9 @@ enum Command {
         /// List the runs and what would happen to each; run nothing.
         #[arg(long)]
         dry_run: bool,
-        /// Print each run's folder and state as JSON lines (complete, resume, start, or different:
-        /// the folder holds another run); run nothing. `lightzero_adapter.plots` reads it.
+        /// Print each run as a JSON line: spec, variant, setting, variant_label, seed, label, dir
+        /// and state (complete, resume, start, different: the folder holds another run, or
+        /// skipped: not run under --profile quick); run nothing. `told_harness.plots` reads it.
         #[arg(long)]
         status: bool,
         /// Stream every run live to a rerun recording, run.rrd in its folder ...
@@ -309,14 +310,29 @@ enum Algo {
 }
 
 impl Algo {
-    fn name(self) -> &'static str {
+    /// The algorithm in told-core's terms.
+    fn core(self) -> agent::Algo {
         match self {
-            Algo::Random => "random",
-            Algo::Tdmpc2 => "tdmpc2",
-            Algo::Told => "told",
-            Algo::ToldZero => "told-zero",
+            Algo::Random => agent::Algo::Random,
+            Algo::Tdmpc2 => agent::Algo::Tdmpc2,
+            Algo::Told => agent::Algo::Told,
+            Algo::ToldZero => agent::Algo::ToldZero,
         }
     }
+
+    fn name(self) -> &'static str {
+        self.core().name()
+    }
+}
+
+/// The config a run of `steps` env steps trains with: the preset, the eval cadence of
+/// `--eval-every` / `--eval-episodes`, the `--set` overrides, and what the length resolves
+/// (the one place `told train`, `told sweep` and `told regress` make it).
+pub fn run_config(preset: &str, eval_every: Option<u64>, eval_episodes: Option<usize>, set: &[String], steps: u64) -> anyhow::Result<Config> {
+    let mut overrides: Vec<String> = eval_every.map(|n| format!("eval_every={n}")).into_iter().collect();
+    overrides.extend(eval_episodes.map(|n| format!("eval_episodes={n}")));
+    overrides.extend(set.iter().cloned());
+    Ok(Config::for_run(preset, &overrides, Some(steps))?)
 }
 
 /// Keeps freed tensor memory in the process: glibc otherwise serves large blocks with mmap and
@@ -350,7 +366,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
         Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, env_opts } => {
             let rerun = stream::Target::from_args(rerun, rerun_connect)?;
-            let cfg = sweep::run_config(&preset, eval_every, eval_episodes, &set, steps)?;
+            let cfg = run_config(&preset, eval_every, eval_episodes, &set, steps)?;
             if threads < 1 {
                 bail!("--threads must be at least 1");
             }
@@ -486,25 +502,21 @@ fn make_envs(id: &str, opts: &EnvOptions, n_eval: usize) -> anyhow::Result<Envs>
 }
 
 fn build_agent(run: &RunSpec, env: &dyn Env) -> anyhow::Result<Box<dyn Agent>> {
-    let obs_dim = env.observation_space().flat_dim();
-    let episode_length = env.max_episode_steps().unwrap_or(1000);
-    Ok(match run.algo {
-        Algo::Random => Box::new(RandomAgent::new(env.action_space().clone(), run.seed)),
-        Algo::Tdmpc2 => {
-            let told_envs::Space::Box { shape, .. } = env.action_space() else {
-                bail!("tdmpc2 needs a continuous (Box) action space; {} has {}", run.env, env.action_space());
-            };
-            let action_dim = shape.iter().product();
-            Box::new(TdMpc2::new(run.cfg.clone(), obs_dim, action_dim, episode_length, run.seed, run.device)?)
+    let algo = run.algo.core();
+    let (action_dim, discrete) = match env.action_space() {
+        told_envs::Space::Box { shape, .. } => (shape.iter().product(), false),
+        told_envs::Space::Discrete { n } => (*n, true),
+    };
+    match algo.discrete() {
+        None => return Ok(Box::new(RandomAgent::new(env.action_space().clone(), run.seed))),
+        Some(false) if discrete => bail!("tdmpc2 needs a continuous (Box) action space; {} has {}", run.env, env.action_space()),
+        Some(true) if !discrete => {
+            bail!("{} needs a discrete action space; {} has {} (use --algo tdmpc2 for continuous tasks)", algo.name(), run.env, env.action_space())
         }
-        Algo::Told | Algo::ToldZero => {
-            let told_envs::Space::Discrete { n } = env.action_space() else {
-                bail!("{} needs a discrete action space; {} has {} (use --algo tdmpc2 for continuous tasks)", run.algo.name(), run.env, env.action_space());
-            };
-            let kind = if run.algo == Algo::Told { AgentKind::Told } else { AgentKind::ToldZero };
-            Box::new(TdMpc2::new_discrete(kind, run.cfg.clone(), obs_dim, *n, episode_length, run.seed, run.device)?)
-        }
-    })
+        Some(_) => {}
+    }
+    let task = Task { obs_dim: env.observation_space().flat_dim(), action_dim, discrete, episode_length: env.max_episode_steps().unwrap_or(1000) };
+    Ok(agent::build(algo, Resolved::new(run.cfg.clone(), task)?, run.seed, run.device)?)
 }
 
 /// How `told train` treats an existing run folder.
@@ -709,12 +721,9 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
         );
     }
     let c = &head["config"];
-    let algo = match c["algo"].as_str() {
-        Some("random") => Algo::Random,
-        Some("tdmpc2") => Algo::Tdmpc2,
-        Some("told") => Algo::Told,
-        Some("told-zero") => Algo::ToldZero,
-        other => bail!("run.json names an unknown algo {other:?}"),
+    let algo = match c["algo"].as_str().map(agent::Algo::parse) {
+        Some(Ok(a)) => Algo::value_variants().iter().copied().find(|v| v.core() == a).expect("every algorithm has a flag"),
+        other => bail!("run.json names an unknown algo {:?}", c["algo"].as_str().filter(|_| other.is_some())),
     };
     let mut cfg: Config = serde_json::from_value(c["agent"].clone()).context("run.json's config.agent")?;
     cfg.apply(set).context("--set")?;

@@ -179,7 +179,7 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
     // What `told train` would refuse fails here, before any run starts.
     for c in &checks {
         sweep::check_algo_and_task(&c.algo, &c.task)
-            .and_then(|()| sweep::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).map(drop))
+            .and_then(|()| crate::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).map(drop))
             .with_context(|| format!("{}: check '{}'", spec.display(), c.name))?;
     }
     let all: Vec<Job> = checks.iter().flat_map(|c| c.jobs(&out)).collect();
@@ -244,7 +244,7 @@ mod tests {
         .unwrap();
         let jobs = check.jobs(&dir);
         // Seed 0: run.json says how it failed. Seed 1: it died before run.json; its log says why.
-        let agent = serde_json::to_value(sweep::run_config("tdmpc2", None, None, &[], 10).unwrap()).unwrap();
+        let agent = serde_json::to_value(crate::run_config("tdmpc2", None, None, &[], 10).unwrap()).unwrap();
         let head = serde_json::json!({"status": "failed: the value loss is NaN at env step 7", "config": {"algo": "random", "env": "Pendulum-v1", "seed": 0, "steps": 10, "preset": "tdmpc2", "agent": agent}});
         std::fs::create_dir_all(&jobs[0].dir).unwrap();
         std::fs::write(jobs[0].dir.join("run.json"), head.to_string()).unwrap();
@@ -269,7 +269,7 @@ mod tests {
         for c in &file.check {
             assert!(!c.why.is_empty(), "{}: say how the threshold was chosen", c.name);
             sweep::check_algo_and_task(&c.algo, &c.task).unwrap();
-            sweep::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).unwrap();
+            crate::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).unwrap();
             for j in c.jobs(Path::new("/tmp")) {
                 j.train_args(false);
             }

@@ -50,7 +50,7 @@ pub struct Sink {
 /// Starts the sink for a recording called `name` (one entity tree per run inside it) and
 /// returns it with the pipe to write records into.
 pub fn start(target: &Target, name: &str) -> anyhow::Result<(Sink, ChildStdin)> {
-    let py = told_envs::oracle::project_python();
+    let py = told_envs::pyscript::project_python();
     let mut cmd = Command::new(&py);
     cmd.args(["-c", SINK, "--name", name]);
     match target {

@@ -236,23 +236,8 @@ impl Job {
     }
 
     fn resolved_config(&self) -> anyhow::Result<Value> {
-        Ok(serde_json::to_value(run_config(&self.preset, self.eval_every, self.eval_episodes, &self.set, self.steps)?)?)
+        Ok(serde_json::to_value(crate::run_config(&self.preset, self.eval_every, self.eval_episodes, &self.set, self.steps)?)?)
     }
-}
-
-/// The config `told train` runs with: the preset, the eval cadence, the `--set` overrides, and
-/// what is derived from the run's length.
-pub fn run_config(preset: &str, eval_every: Option<u64>, eval_episodes: Option<usize>, set: &[String], steps: u64) -> anyhow::Result<Config> {
-    let mut cfg = Config::preset(preset)?;
-    if let Some(n) = eval_every {
-        cfg.set(&format!("eval_every={n}"))?;
-    }
-    if let Some(n) = eval_episodes {
-        cfg.set(&format!("eval_episodes={n}"))?;
-    }
-    cfg.apply(set)?;
-    cfg.resolve_run(steps);
-    Ok(cfg)
 }
 
 /// Config keys that do not change what a run learns: a run that differs only in these is reused.
@@ -530,7 +515,7 @@ fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, rerun: Option<&Targ
     let request = json!({"address": address, "cwd": cwd, "jobs": jobs});
     let req_path = std::env::temp_dir().join(format!("told-ray-{}.json", std::process::id()));
     std::fs::write(&req_path, serde_json::to_vec(&request)?)?;
-    let py = told_envs::oracle::project_python();
+    let py = told_envs::pyscript::project_python();
     let t0 = Instant::now();
     let status = Command::new(&py)
         .arg("-c")
@@ -569,14 +554,67 @@ pub fn status_of(job: &Job) -> Value {
     json!({"label": job.label, "dir": job.dir, "state": st, "why": why})
 }
 
-/// `told sweep --status`: one JSON line a run.
+/// `told sweep --status`: one JSON line a run, in the sweep's order: [`status_of`]'s `label`,
+/// `dir`, `state` and `why`, and `spec` (its name), `variant` (the run's folder under the spec's
+/// `out`, as [`jobs`] names it), `setting`, `variant_label` (the variant's name in plots: the
+/// setting's `label`, else the algo or the setting's name) and `seed`. Under `--profile quick`
+/// the runs of the settings with `quick = false` are listed too, with state `skipped`.
+/// `told_harness.runs` reads it: the plots take every variant name from here.
 pub fn status_cmd(specs: &[PathBuf], profile: Profile) -> anyhow::Result<()> {
     for path in specs {
-        for job in jobs(&read_spec(path)?, profile)? {
-            println!("{}", status_of(&job));
+        for line in status_lines(&read_spec(path)?, profile)? {
+            println!("{line}");
         }
     }
     Ok(())
+}
+
+/// The `told sweep --status` lines of one spec (see [`status_cmd`]).
+fn status_lines(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Value>> {
+    let runs: std::collections::BTreeSet<PathBuf> = jobs(spec, profile)?.into_iter().map(|j| j.dir).collect();
+    // The same spec with every setting run under either profile (one that `quick = false` keeps
+    // out loses its overrides: it is listed, not run): [`jobs`] then makes, for each algo and
+    // task, one variant a setting, in the settings' order, its seeds one after another.
+    let mut every = spec.clone();
+    for s in every.settings.iter_mut().filter(|s| !s.quick) {
+        s.quick = true;
+        s.set.clear();
+        s.quick_set.clear();
+    }
+    let all = jobs(&every, profile)?;
+    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true }];
+    let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
+    let algos = all.iter().map(|j| j.algo.as_str()).collect::<std::collections::BTreeSet<_>>().len();
+    let mut variants: Vec<&Path> = Vec::new();
+    let mut lines = Vec::new();
+    for job in &all {
+        let vdir = job.dir.parent().with_context(|| format!("{}: a run folder outside a variant folder", job.dir.display()))?;
+        let i = variants.iter().position(|v| *v == vdir).unwrap_or_else(|| {
+            variants.push(vdir);
+            variants.len() - 1
+        });
+        let s = &settings[i % settings.len()];
+        let label = match s.label.as_deref().filter(|l| !l.is_empty()) {
+            _ if s.name == "default" && algos == 1 => job.algo.clone(),
+            Some(l) => l.to_string(),
+            None if algos > 1 && settings.len() == 1 => job.algo.clone(),
+            None => s.name.clone(),
+        };
+        let mut line = if runs.contains(&job.dir) {
+            status_of(job)
+        } else {
+            let why = format!("not run under --profile {}: its setting '{}' has quick = false", profile.name(), s.name);
+            json!({"label": job.label, "dir": job.dir, "state": "skipped", "why": why})
+        };
+        let obj = line.as_object_mut().expect("a status line is a JSON object");
+        obj.insert("spec".into(), json!(spec.name));
+        obj.insert("variant".into(), json!(vdir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default()));
+        obj.insert("setting".into(), json!(s.name));
+        obj.insert("variant_label".into(), json!(label));
+        obj.insert("seed".into(), json!(job.seed));
+        lines.push(line);
+    }
+    Ok(lines)
 }
 
 /// `told sweep`.

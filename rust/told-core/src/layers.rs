@@ -21,7 +21,7 @@ pub enum Act {
 }
 
 /// Mish, `x tanh(softplus(x))`. CPU f32 tensors go through the fused kernels of
-/// [`crate::kernels`]: one pass forward, and with a gradient a backward of one multiply.
+/// [`crate::inference::kernels`]: one pass forward, and with a gradient a backward of one multiply.
 /// At 256 x 256 to 2,048 x 384 on one thread, forward alone takes 0.22-0.31x the time of
 /// the arithmetic form below, and forward + backward 0.54-0.64x that of softplus-tanh
 /// (`cargo run --release -p told-core --example mish_forms`).
@@ -35,8 +35,8 @@ pub enum Act {
 /// is 1.3-2.5x faster than the arithmetic form and 1.2-3x faster than `Tensor::mish`.
 /// Inputs above 20 use e^20 in the arithmetic form (there Mish(x) = x to float precision).
 pub fn mish(x: &Tensor) -> Tensor {
-    if crate::kernels::fusable(x) {
-        return if x.requires_grad() { crate::kernels::mish_tensor_grad(x) } else { crate::kernels::mish_tensor(x) };
+    if crate::inference::kernels::fusable(x) {
+        return if x.requires_grad() { crate::inference::kernels::mish_tensor_grad(x) } else { crate::inference::kernels::mish_tensor(x) };
     }
     if x.requires_grad() {
         return x * x.softplus().tanh();
@@ -285,7 +285,7 @@ mod tests {
     fn mish_forms_agree_across_paths() {
         let x64 = (Tensor::arange(4001, (Kind::Double, Device::Cpu)) * 0.01 - 20.0).reshape([-1, 1]);
         let x32 = x64.to_kind(Kind::Float);
-        assert!(!crate::kernels::fusable(&x64) && crate::kernels::fusable(&x32));
+        assert!(!crate::inference::kernels::fusable(&x64) && crate::inference::kernels::fusable(&x32));
         let (a, b) = tch::no_grad(|| (mish(&x64), mish(&x32)));
         assert!((a - b.to_kind(Kind::Double)).abs().max().double_value(&[]) < 1e-5);
         let (x64, x32) = (x64.set_requires_grad(true), x32.set_requires_grad(true));

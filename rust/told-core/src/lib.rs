@@ -1,4 +1,19 @@
-//! The told algorithms: agents, the training loop, evaluation, and the result format.
+//! The told algorithms: TD-MPC2, bare TOLD and TOLD-ZERO on the TOLD world model, their
+//! planners, the training loop and the run folder (see `docs/architecture.md`).
+//!
+//! | module | what |
+//! |---|---|
+//! | [`config`] | every hyperparameter, presets, `key=value` overrides; [`Resolved`]: a run's config and what the task adds |
+//! | [`agent`] | the [`Agent`] trait and the agents, composed of a [`Learner`], a policy objective and an actor |
+//! | [`world_model`], [`layers`], [`math`] | TOLD: encoder, latent dynamics, reward, Q ensemble, policy; NormedLinear, SimNorm; symlog, two-hot |
+//! | [`planner`] | MPPI ([`planner::mppi`]) and the batched tree search ([`planner::mcts`]) |
+//! | [`inference`] | the search's CPU path: a plain-Rust copy of the model ([`inference::FrozenModel`]), fused kernels |
+//! | [`buffer`] | the replay buffer: episodes, slices of H+1, n-step fields |
+//! | [`train`], [`eval`] | the training loop and evaluation |
+//! | [`results`], [`checkpoint`], [`lock`], [`progress`] | the run folder: run.json, eval.csv, train.jsonl, checksummed checkpoints, the writer's lock; the progress line |
+//! | [`draws`] | a tape of every random draw, for the tests against the official code |
+//!
+//! The names most code needs are re-exported here.
 
 pub mod agent;
 pub mod buffer;
@@ -7,17 +22,20 @@ pub mod config;
 pub mod draws;
 mod error;
 pub mod eval;
-pub mod frozen;
-pub mod kernels;
+pub mod inference;
 pub mod layers;
 pub mod lock;
 pub mod math;
-pub mod optim;
+mod optim;
 pub mod planner;
 pub mod progress;
 pub mod results;
 pub mod train;
 pub mod world_model;
+
+pub use agent::{Agent, Algo, Learner, RandomAgent, TdMpc2, Told, ToldZero, Transition, UpdateInfo};
+pub use config::{Config, Resolved, Task};
+pub use train::{TrainOptions, train};
 
 #[cfg(test)]
 pub(crate) mod test_util {

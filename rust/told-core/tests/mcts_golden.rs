@@ -30,11 +30,11 @@ const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scri
 
 fn run_oracle_with(py: &Path, flags: &[&str], req: &Value) -> Result<Value, String> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/mctx_oracle.py");
-    told_envs::oracle::run_json(py, flags, &script, req, "mctx oracle", BOOTSTRAP_HINT)
+    told_envs::pyscript::run_json(py, flags, &script, req, "mctx oracle", BOOTSTRAP_HINT)
 }
 
 fn python() -> PathBuf {
-    told_envs::oracle::project_python()
+    told_envs::pyscript::project_python()
 }
 
 /// One golden case: the tables, the roots and the search settings.
@@ -73,7 +73,7 @@ impl Case {
     fn config(&self) -> SearchConfig {
         let kind = match self.gumbel {
             Some((max_considered, gumbel_scale)) => {
-                SearchKind::Gumbel(GumbelConfig { max_considered, gumbel_scale, ..GumbelConfig::default() })
+                SearchKind::Gumbel(GumbelConfig { max_considered, gumbel_scale, ..GumbelConfig::MCTX })
             }
             None => SearchKind::Puct,
         };
@@ -82,7 +82,7 @@ impl Case {
             discount: self.discount,
             qnorm: QNorm::ParentAndSiblings,
             kind,
-            ..SearchConfig::default()
+            ..SearchConfig::MUZERO
         }
     }
 }

@@ -41,11 +41,11 @@ const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scri
 
 fn run_oracle_with(py: &Path, flags: &[&str], req: &Value) -> Result<Value, String> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/muzero_oracle.py");
-    told_envs::oracle::run_json(py, flags, &script, req, "MuZero reference oracle", BOOTSTRAP_HINT)
+    told_envs::pyscript::run_json(py, flags, &script, req, "MuZero reference oracle", BOOTSTRAP_HINT)
 }
 
 fn python() -> PathBuf {
-    told_envs::oracle::project_python()
+    told_envs::pyscript::project_python()
 }
 
 /// Root noise: Dirichlet(`alpha`) mixed with weight `fraction`, from `ChaCha8Rng(seed)`.
@@ -99,7 +99,7 @@ impl Case {
     }
 
     fn config(&self) -> SearchConfig {
-        let d = SearchConfig::default();
+        let d = SearchConfig::MUZERO;
         SearchConfig {
             num_simulations: self.num_simulations,
             c1: self.c1,
@@ -139,7 +139,7 @@ impl Case {
 }
 
 fn cases() -> Vec<Case> {
-    let d = SearchConfig::default();
+    let d = SearchConfig::MUZERO;
     let noise = |seed| Some(Noise { alpha: d.dirichlet_alpha, fraction: d.dirichlet_fraction, seed });
     let base = |label, s, a, seed, roots: &[i64], discount, sims, noise| Case {
         label,

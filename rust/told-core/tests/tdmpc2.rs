@@ -5,7 +5,10 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 use told_core::agent::{Agent, TdMpc2};
-use told_core::config::Config;
+use told_core::config::{Config, Resolved, Task};
+
+/// Pendulum-v1's shape: 3 observations, 1 action, 200 steps.
+const PENDULUM: Task = Task { obs_dim: 3, action_dim: 1, discrete: false, episode_length: 200 };
 use told_core::progress::Progress;
 use told_core::results::{RunWriter, read_eval_csv};
 use told_core::checkpoint::Which;
@@ -42,7 +45,7 @@ fn run(dir: &Path, cfg: &Config, steps: u64, resume: bool) {
     tch::set_num_threads(1);
     let mut env = pendulum();
     let mut evals: Vec<Box<dyn Env>> = (0..cfg.eval_episodes).map(|_| pendulum()).collect();
-    let mut agent = TdMpc2::new(cfg.clone(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
+    let mut agent = TdMpc2::new(Resolved::new(cfg.clone(), PENDULUM).unwrap(), 7, tch::Device::Cpu).unwrap();
     let state = if resume { prepare_resume(&mut agent, dir, Which::Latest, &serde_json::Value::Null, &[]).unwrap() } else { LoopState::default() };
     let mut w = RunWriter::create(dir, json!({"seed": 7}), resume).unwrap();
     let opts = TrainOptions::new(steps, cfg.eval_every, cfg.eval_episodes, 7, cfg.checkpoint_every);
@@ -91,7 +94,7 @@ fn resume_without_a_checkpoint_says_so() {
     let _turn = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tmp("none");
     std::fs::create_dir_all(&dir).unwrap();
-    let mut agent = TdMpc2::new(tiny(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
+    let mut agent = TdMpc2::new(Resolved::new(tiny(), PENDULUM).unwrap(), 7, tch::Device::Cpu).unwrap();
     let err = prepare_resume(&mut agent, &dir, Which::Latest, &serde_json::Value::Null, &[]).unwrap_err().to_string();
     assert!(err.contains("has no checkpoint yet"), "{err}");
 }
@@ -100,7 +103,7 @@ fn resume_without_a_checkpoint_says_so() {
 fn a_nan_loss_stops_with_the_loss_named() {
     let _turn = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = tiny();
-    let mut agent = TdMpc2::new(cfg, 3, 1, 200, 7, tch::Device::Cpu).unwrap();
+    let mut agent = TdMpc2::new(Resolved::new(cfg, PENDULUM).unwrap(), 7, tch::Device::Cpu).unwrap();
     let mut env = pendulum();
     let mut obs = env.reset(Some(0)).unwrap();
     for t in 0..250u64 {
@@ -112,7 +115,7 @@ fn a_nan_loss_stops_with_the_loss_named() {
     agent.update_once().unwrap();
     // Poison the reward head: its loss turns NaN.
     tch::no_grad(|| {
-        for (name, mut v) in agent.model.vs.variables() {
+        for (name, mut v) in agent.model_mut().vs.variables() {
             if name.starts_with("reward") {
                 let _ = v.fill_(f64::NAN);
             }
@@ -179,7 +182,7 @@ fn a_non_finite_observation_or_reward_stops_the_run_naming_env_step_and_value() 
         let dir = tmp(if reward { "inf-reward" } else { "nan-obs" });
         let mut env = Poisoned { inner: pendulum(), steps: 0, at: 37, reward };
         let mut evals: Vec<Box<dyn Env>> = (0..cfg.eval_episodes).map(|_| pendulum()).collect();
-        let mut agent = TdMpc2::new(cfg.clone(), 3, 1, 200, 7, tch::Device::Cpu).unwrap();
+        let mut agent = TdMpc2::new(Resolved::new(cfg.clone(), PENDULUM).unwrap(), 7, tch::Device::Cpu).unwrap();
         let mut w = RunWriter::create(&dir, json!({"seed": 7}), false).unwrap();
         let opts = TrainOptions::new(100, 100, cfg.eval_episodes, 7, 1000);
         let mut p = Progress::new("test", 100, true);
@@ -188,6 +191,6 @@ fn a_non_finite_observation_or_reward_stops_the_run_naming_env_step_and_value() 
         let msg = err.to_string();
         assert!(msg.starts_with("Poisoned-Pendulum: ") && msg.contains(want), "{msg}");
         // Nothing of the bad transition was stored: the buffer holds the 36 steps before it.
-        assert_eq!(agent.buffer.len(), 36, "{msg}");
+        assert_eq!(agent.learner().buffer().len(), 36, "{msg}");
     }
 }

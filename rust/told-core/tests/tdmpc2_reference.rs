@@ -33,9 +33,9 @@ use serde_json::{Value, json};
 use tch::{Device, Kind, Tensor};
 use told_core::agent::TdMpc2;
 use told_core::buffer::Batch;
-use told_core::config::Config;
+use told_core::config::{Config, Resolved, Task};
 use told_core::draws::{self, Tape};
-use told_core::planner::mppi::{Mppi, MppiConfig};
+use told_core::planner::mppi::Mppi;
 
 const BOOTSTRAP_HINT: &str = "run `scripts/bootstrap.sh` and then `eval \"$(scripts/bootstrap.sh --env)\"` \
      (or set TOLD_VENV to a virtual environment with torch 2.13)";
@@ -47,8 +47,8 @@ static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn reference(req: &Value) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/tdmpc2_reference.py");
-    let py: PathBuf = told_envs::oracle::project_python();
-    told_envs::oracle::run_json(&py, &[], &script, req, "TD-MPC2 reference", BOOTSTRAP_HINT).unwrap_or_else(|e| panic!("{e}"))
+    let py: PathBuf = told_envs::pyscript::project_python();
+    told_envs::pyscript::run_json(&py, &[], &script, req, "TD-MPC2 reference", BOOTSTRAP_HINT).unwrap_or_else(|e| panic!("{e}"))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -177,19 +177,19 @@ fn config(c: &Case) -> Config {
 
 /// A fresh agent, every parameter moved by N(0, 0.1) noise and the target ensemble by more.
 fn agent(c: &Case) -> TdMpc2 {
-    let mut a = TdMpc2::new(config(c), OBS_DIM as usize, c.action_dim as usize, 200, c.seed, Device::Cpu).unwrap();
+    let task = Task { obs_dim: OBS_DIM as usize, action_dim: c.action_dim as usize, discrete: false, episode_length: 200 };
+    let mut a = TdMpc2::new(Resolved::new(config(c), task).unwrap(), c.seed, Device::Cpu).unwrap();
     tch::manual_seed(c.seed as i64 + 1000);
     tch::no_grad(|| {
-        for (_, mut t) in a.model.named_tensors() {
+        for (_, mut t) in a.model_mut().named_tensors() {
             let noise = t.randn_like() * if t.size().len() >= 2 { 0.1 } else { 0.2 };
             let _ = t.g_add_(&noise);
         }
-        for t in a.model.q_target.iter_mut() {
+        for t in a.model_mut().q_target.iter_mut() {
             let noise = t.randn_like() * 0.05;
             let _ = t.g_add_(&noise);
         }
     });
-    a.model_changed();
     a
 }
 
@@ -197,7 +197,7 @@ fn agent(c: &Case) -> TdMpc2 {
 /// and for normed layers the LayerNorm's weight and bias).
 fn q_order(a: &TdMpc2) -> Vec<String> {
     let mut names = Vec::new();
-    for (i, (_, _, normed, _)) in a.model.qs.layer_shapes().iter().enumerate() {
+    for (i, (_, _, normed, _)) in a.learner().model().qs.layer_shapes().iter().enumerate() {
         names.push(format!("qs.{i}.weight"));
         names.push(format!("qs.{i}.bias"));
         if *normed {
@@ -209,16 +209,16 @@ fn q_order(a: &TdMpc2) -> Vec<String> {
 }
 
 fn cfg_json(a: &TdMpc2) -> Value {
-    let c = &a.cfg;
-    let mppi = MppiConfig::from_config(c, &a.derived);
+    let c = a.learner().resolved().config();
+    let mppi = a.learner().resolved().mppi();
     json!({
-        "obs_dim": OBS_DIM, "action_dim": a.model.action_dim, "latent_dim": c.latent_dim, "enc_dim": c.enc_dim,
+        "obs_dim": OBS_DIM, "action_dim": a.learner().model().action_dim, "latent_dim": c.latent_dim, "enc_dim": c.enc_dim,
         "mlp_dim": c.mlp_dim, "num_enc_layers": c.num_enc_layers, "simnorm_dim": c.simnorm_dim, "num_q": c.num_q,
         "num_bins": c.num_bins, "vmin": c.vmin, "vmax": c.vmax, "log_std_min": c.log_std_min, "log_std_max": c.log_std_max,
         "dropout": c.dropout, "lr": c.lr, "enc_lr_scale": c.enc_lr_scale, "grad_clip_norm": c.grad_clip_norm, "tau": c.tau,
         "rho": c.rho, "consistency_coef": c.consistency_coef, "reward_coef": c.reward_coef, "value_coef": c.value_coef,
         "termination_coef": c.termination_coef, "entropy_coef": c.entropy_coef, "horizon": c.horizon,
-        "batch_size": c.batch_size, "discount": a.derived.discount, "episodic": c.episodic,
+        "batch_size": c.batch_size, "discount": a.learner().derived().discount, "episodic": c.episodic,
         "iterations": mppi.iterations, "num_samples": mppi.num_samples, "num_elites": mppi.num_elites,
         "num_pi_trajs": mppi.num_pi_trajs, "min_std": mppi.min_std, "max_std": mppi.max_std,
         "temperature": mppi.temperature, "terminal_q": mppi.terminal_q,
@@ -226,7 +226,7 @@ fn cfg_json(a: &TdMpc2) -> Value {
 }
 
 fn params_json(a: &TdMpc2) -> Value {
-    Value::Object(a.model.named_tensors().iter().map(|(n, t)| (n.clone(), enc(t))).collect())
+    Value::Object(a.learner().model().named_tensors().iter().map(|(n, t)| (n.clone(), enc(t))).collect())
 }
 
 /// A batch of `horizon + 1` observations and `horizon` transitions; slice 1 terminates at its
@@ -278,9 +278,9 @@ fn update_case(c: &Case) {
         updates.push(json!({"batch": batch_json(&b, c), "draws": draws_json(&tape)}));
         let td = notes(&tape, "td_target").pop().expect("the update notes its TD targets").shallow_clone();
         // Copies: the named tensors share the live parameters' storage.
-        let params: Vec<(String, Tensor)> = a.model.named_tensors().into_iter().map(|(n, t)| (n, t.copy())).collect();
-        let moments: Vec<(String, Tensor, Tensor)> = a.named_moments().into_iter().map(|(n, m, v)| (n, m.copy(), v.copy())).collect();
-        rust.push((info, td, a.q_scale(), params, moments));
+        let params: Vec<(String, Tensor)> = a.learner().model().named_tensors().into_iter().map(|(n, t)| (n, t.copy())).collect();
+        let moments: Vec<(String, Tensor, Tensor)> = a.learner().named_moments().into_iter().map(|(n, m, v)| (n, m.copy(), v.copy())).collect();
+        rust.push((info, td, a.learner().q_scale(), params, moments));
     }
     let req = json!({"op": "update", "cfg": cfg_json(&a), "params": init, "q_order": q_order, "scale": 1.0, "updates": updates});
     let ans = reference(&req);
@@ -307,7 +307,7 @@ fn update_case(c: &Case) {
         let ref_params = r["params"].as_object().unwrap();
         for (name, t) in params {
             let want = ref_params.get(name).unwrap_or_else(|| panic!("{}: the reference has no '{name}'", at("params")));
-            note("params", check_with_floor(&at(name), t, &dec(want), param_floor(a.cfg.lr, u + 1)));
+            note("params", check_with_floor(&at(name), t, &dec(want), param_floor(a.learner().resolved().config().lr, u + 1)));
         }
         assert_eq!(ref_params.len(), params.len(), "{}: the reference has other tensors", at("params"));
         for (name, m, v) in moments {
@@ -343,7 +343,7 @@ fn one_update_and_three_match_the_official_update() {
 /// every iteration with the reference.
 fn plan_case(c: &Case, terminal_q: bool) {
     let a = agent(c);
-    let mut cfg = MppiConfig::from_config(&a.cfg, &a.derived);
+    let mut cfg = a.learner().resolved().mppi();
     cfg.terminal_q = terminal_q;
     let mut req_cfg = cfg_json(&a);
     req_cfg["terminal_q"] = json!(terminal_q);
@@ -358,7 +358,7 @@ fn plan_case(c: &Case, terminal_q: bool) {
     let mut mppi = Mppi::new(cfg);
     for (i, (obs, t0, eval)) in plans.iter().enumerate() {
         tch::manual_seed(c.seed as i64 * 13 + i as i64);
-        let (action, tape) = draws::record(|| tch::no_grad(|| mppi.plan(&a.model, &a.model.encode(obs), &[*t0], *eval)));
+        let (action, tape) = draws::record(|| tch::no_grad(|| mppi.plan(a.learner().model(), &a.learner().model().encode(obs), &[*t0], *eval)));
         rust.push((action, tape));
     }
     let req = json!({

@@ -43,11 +43,11 @@ fn oracle_script() -> PathBuf {
 
 /// Runs the oracle on `req` with the interpreter `py` (and interpreter flags `flags`).
 fn run_oracle_with(py: &Path, flags: &[&str], req: &Value) -> Result<Value, String> {
-    told_envs::oracle::run_json(py, flags, &oracle_script(), req, "torch oracle", BOOTSTRAP_HINT)
+    told_envs::pyscript::run_json(py, flags, &oracle_script(), req, "torch oracle", BOOTSTRAP_HINT)
 }
 
 fn python() -> PathBuf {
-    told_envs::oracle::project_python()
+    told_envs::pyscript::project_python()
 }
 
 fn oracle(req: &Value) -> Value {

@@ -7,7 +7,7 @@
 //! [`make`] builds any of them from an id; [`registry`] lists the named ones.
 
 pub mod native;
-pub mod oracle;
+pub mod pyscript;
 #[cfg(feature = "python")]
 pub mod python;
 mod registry;

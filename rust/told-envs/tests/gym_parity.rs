@@ -32,7 +32,7 @@ fn oracle_script() -> PathBuf {
 
 /// Runs the oracle on `req` with the interpreter `py`.
 fn run_oracle_with(py: &Path, req: &Value) -> Result<Value, String> {
-    let v = told_envs::oracle::run_json(py, &[], &oracle_script(), req, "gymnasium oracle", BOOTSTRAP_HINT)?;
+    let v = told_envs::pyscript::run_json(py, &[], &oracle_script(), req, "gymnasium oracle", BOOTSTRAP_HINT)?;
     let gym_version = v["versions"]["gymnasium"].as_str().unwrap_or("?");
     if !gym_version.starts_with("1.4.") {
         return Err(format!(
@@ -43,7 +43,7 @@ fn run_oracle_with(py: &Path, req: &Value) -> Result<Value, String> {
 }
 
 fn oracle(req: &Value) -> Value {
-    match run_oracle_with(&told_envs::oracle::project_python(), req) {
+    match run_oracle_with(&told_envs::pyscript::project_python(), req) {
         Ok(v) => v,
         Err(e) => panic!("{e}"),
     }

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use told_core::agent::{Agent, AgentKind, TdMpc2, Transition};
-use told_core::config::Config;
+use told_core::agent::{self, Agent, Algo, Learner, Transition};
+use told_core::config::{Config, Resolved, Task};
 use told_envs::Action;
 
 /// A told-core error as the Python exception that fits it: configuration and input
@@ -28,7 +28,7 @@ fn to_py(e: told_core::Error) -> PyErr {
 /// `seed_steps` random steps, and `seed_steps` updates at once at their end).
 #[pyclass(module = "lightzero_adapter._native", unsendable)]
 pub struct NativeAgent {
-    agent: TdMpc2,
+    agent: Box<dyn Agent + Send>,
     algo: &'static str,
     obs_dim: usize,
     n_actions: usize,
@@ -38,6 +38,10 @@ pub struct NativeAgent {
 }
 
 impl NativeAgent {
+    fn learner(&self) -> &Learner {
+        self.agent.learner().expect("NativeAgent holds a TOLD agent")
+    }
+
     fn rows<'a>(&self, obs: &'a PyReadonlyArray2<'_, f32>) -> PyResult<Vec<&'a [f32]>> {
         if obs.shape()[1] != self.obs_dim {
             return Err(PyValueError::new_err(format!(
@@ -108,33 +112,21 @@ impl NativeAgent {
         total_steps: Option<u64>,
         env_id: &str,
     ) -> PyResult<Self> {
-        let kind = match algo {
-            "tdmpc2" => AgentKind::Tdmpc2,
-            "told" => AgentKind::Told,
-            "told-zero" | "told_zero" => AgentKind::ToldZero,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown algorithm '{algo}': use tdmpc2 (continuous actions), told or told-zero (discrete actions)"
-                )));
-            }
+        let kind = match Algo::parse(algo).map_err(to_py)? {
+            Algo::Random => return Err(PyValueError::new_err("unknown algorithm 'random' for NativeAgent: use tdmpc2 (continuous actions), told or told-zero (discrete actions)")),
+            a => a,
         };
         if obs_dim == 0 || n_actions == 0 || episode_length == 0 {
             return Err(PyValueError::new_err(format!(
                 "{algo}: obs_dim, n_actions and episode_length must be positive (got {obs_dim}, {n_actions}, {episode_length})"
             )));
         }
-        let mut cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
-        if let Some(steps) = total_steps {
-            cfg.resolve_run(steps);
-        }
+        let discrete = kind.discrete() == Some(true);
+        let cfg = Config::for_run(preset, &overrides, total_steps).map_err(to_py)?;
+        let task = Task { obs_dim, action_dim: n_actions, discrete, episode_length };
         let device = told_core::device(device).map_err(to_py)?;
-        let agent = if kind == AgentKind::Tdmpc2 {
-            TdMpc2::new(cfg, obs_dim, n_actions, episode_length, seed, device)
-        } else {
-            TdMpc2::new_discrete(kind, cfg, obs_dim, n_actions, episode_length, seed, device)
-        }
-        .map_err(to_py)?;
-        Ok(NativeAgent { agent, algo: kind.name(), obs_dim, n_actions, discrete: kind != AgentKind::Tdmpc2, env_id: env_id.to_string() })
+        let agent = agent::build(kind, Resolved::new(cfg, task).map_err(to_py)?, seed, device).map_err(to_py)?;
+        Ok(NativeAgent { agent, algo: kind.name(), obs_dim, n_actions, discrete, env_id: env_id.to_string() })
     }
 
     /// `tdmpc2`, `told` or `told-zero`.
@@ -164,19 +156,19 @@ impl NativeAgent {
     /// Gradient updates made so far.
     #[getter]
     fn updates(&self) -> u64 {
-        self.agent.updates
+        self.learner().updates()
     }
 
     /// Random-action steps before learning (derived from the episode length unless set).
     #[getter]
     fn seed_steps(&self) -> u64 {
-        self.agent.derived.seed_steps
+        self.learner().derived().seed_steps
     }
 
     /// Updates per env step after the seed phase.
     #[getter]
     fn utd(&self) -> f64 {
-        self.agent.cfg.utd
+        self.learner().resolved().config().utd
     }
 
     /// One action per row of `obs` (float32, shape `(batch, obs_dim)`); `t0[i]`: row i is
@@ -233,13 +225,13 @@ impl NativeAgent {
     /// Writes the agent's whole state (model, optimisers, buffer, counters) into `dir`.
     fn save(&self, dir: PathBuf) -> PyResult<()> {
         std::fs::create_dir_all(&dir).map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", dir.display())))?;
-        Agent::save(&self.agent, &dir).map_err(to_py)
+        self.agent.save(&dir).map_err(to_py)
     }
 
     /// Restores a state written by `save`.
     fn load(&mut self, py: Python<'_>, dir: PathBuf) -> PyResult<()> {
         let agent = &mut self.agent;
-        py.detach(|| Agent::load(agent, &dir)).map_err(to_py)
+        py.detach(|| agent.load(&dir)).map_err(to_py)
     }
 
     /// The resolved config, derived values and parameter count, as a JSON string.
@@ -248,7 +240,7 @@ impl NativeAgent {
     }
 
     fn __repr__(&self) -> String {
-        format!("NativeAgent('{}', obs_dim={}, n_actions={}, updates={})", self.algo, self.obs_dim, self.n_actions, self.agent.updates)
+        format!("NativeAgent('{}', obs_dim={}, n_actions={}, updates={})", self.algo, self.obs_dim, self.n_actions, self.learner().updates())
     }
 }
 
@@ -262,6 +254,6 @@ pub fn config_keys() -> Vec<String> {
 #[pyfunction]
 #[pyo3(signature = (preset="cpu", overrides=Vec::new()))]
 pub fn preset_config(preset: &str, overrides: Vec<String>) -> PyResult<String> {
-    let cfg = Config::from_preset(preset, &overrides).map_err(to_py)?;
+    let cfg = Config::for_run(preset, &overrides, None).map_err(to_py)?;
     serde_json::to_string(&cfg).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }

@@ -1,14 +1,110 @@
 //! Agents: what acts in an environment and learns from what it sees.
+//!
+//! The three TOLD agents are each a short composition of shared parts:
+//!
+//! | agent | learner | policy objective | actor |
+//! |---|---|---|---|
+//! | [`TdMpc2`] | [`Learner`] | [`objective::Gaussian`] (scaled entropy) | [`actor::MppiActor`] or [`actor::prior`] |
+//! | [`Told`] (bare TOLD) | [`Learner`] | [`objective::Expectation`] | [`actor::prior`] |
+//! | [`ToldZero`] | [`Learner`] (with search targets) | [`objective::SearchTeacher`] | [`actor::SearchActor`] |
+//!
+//! [`build`] makes the agent an algorithm names, for `told train`, `told bench` and Python.
 
+/// The [`Agent`] methods a TOLD agent (a struct with a `learner` field) hands to its learner
+/// unchanged: `save`, `describe`, `learner`.
+macro_rules! learner_methods {
+    () => {
+        fn save(&self, dir: &std::path::Path) -> crate::Result<()> {
+            self.learner.save(dir)
+        }
+
+        fn describe(&self) -> serde_json::Value {
+            self.learner.describe()
+        }
+
+        fn learner(&self) -> Option<&crate::agent::Learner> {
+            Some(&self.learner)
+        }
+    };
+}
+
+pub mod actor;
+pub mod discrete;
+pub mod learner;
+pub mod objective;
 mod random;
-pub mod tdmpc2;
-pub mod told;
+mod tdmpc2;
+mod told;
+mod told_zero;
 
+pub use learner::{Learner, UpdateInfo};
 pub use random::RandomAgent;
-pub use tdmpc2::{AgentKind, TdMpc2};
+pub use tdmpc2::TdMpc2;
+pub use told::Told;
+pub use told_zero::ToldZero;
 
 use serde_json::Value;
+use tch::{Device, Tensor};
 use told_envs::{Action, Space};
+
+use crate::config::Resolved;
+use crate::{Error, Result};
+
+/// The algorithms, by the names `--algo` takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algo {
+    /// Uniformly random actions.
+    Random,
+    /// TD-MPC2 (continuous actions).
+    Tdmpc2,
+    /// Bare TOLD (discrete actions, the policy alone).
+    Told,
+    /// TOLD-ZERO (discrete actions, tree search).
+    ToldZero,
+}
+
+impl Algo {
+    /// Every algorithm, by name.
+    pub const ALL: [(&'static str, Algo); 4] = [("random", Algo::Random), ("tdmpc2", Algo::Tdmpc2), ("told", Algo::Told), ("told-zero", Algo::ToldZero)];
+
+    pub fn name(self) -> &'static str {
+        Algo::ALL.iter().find(|(_, a)| *a == self).map(|(n, _)| *n).expect("every algorithm is listed")
+    }
+
+    /// The algorithm called `name` (`told_zero` too); the error lists the names.
+    pub fn parse(name: &str) -> Result<Algo> {
+        let name = if name == "told_zero" { "told-zero" } else { name };
+        Algo::ALL.iter().find(|(n, _)| *n == name).map(|(_, a)| *a).ok_or_else(|| {
+            Error::Config(format!("unknown algorithm '{name}': use tdmpc2 (continuous actions), told or told-zero (discrete actions), or random"))
+        })
+    }
+
+    /// Whether the algorithm acts in discrete action spaces (`None`: either).
+    pub fn discrete(self) -> Option<bool> {
+        match self {
+            Algo::Random => None,
+            Algo::Tdmpc2 => Some(false),
+            Algo::Told | Algo::ToldZero => Some(true),
+        }
+    }
+}
+
+/// The learning agent `algo` names, for the task of `cfg` (not [`Algo::Random`], which needs
+/// the action space: [`RandomAgent::new`]).
+pub fn build(algo: Algo, cfg: Resolved, seed: u64, device: Device) -> Result<Box<dyn Agent + Send>> {
+    Ok(match algo {
+        Algo::Tdmpc2 => Box::new(TdMpc2::new(cfg, seed, device)?),
+        Algo::Told => Box::new(Told::new(cfg, seed, device)?),
+        Algo::ToldZero => Box::new(ToldZero::new(cfg, seed, device)?),
+        Algo::Random => return Err(Error::Config("the random agent is built from the action space (RandomAgent::new)".into())),
+    })
+}
+
+/// Action indices `[E]` as actions.
+fn discrete_actions(idx: &Tensor) -> Result<Vec<Action>> {
+    let idx = Vec::<i64>::try_from(idx.to_device(Device::Cpu)).map_err(Error::Torch)?;
+    Ok(idx.into_iter().map(|a| Action::Discrete(a as usize)).collect())
+}
 
 /// One environment transition, as the training loop hands it to the agent.
 #[derive(Clone, Debug)]
@@ -50,6 +146,10 @@ pub trait Agent {
     /// The resolved configuration and derived values, for run.json.
     fn describe(&self) -> Value {
         Value::Null
+    }
+    /// The learner of a TOLD agent (its config, counters, model).
+    fn learner(&self) -> Option<&Learner> {
+        None
     }
 }
 

@@ -1,145 +1,66 @@
-//! TOLD in discrete action spaces (SPEC §3): Q for every action at once, the TD target's
-//! expectation (or max) under pi, the exact discrete policy objective, and the world model
-//! as the tree search sees it.
+//! Bare TOLD (SPEC §3): TD-MPC2's world model and learner in a discrete action space, with
+//! the discrete policy's exact expectation as its objective ([`Expectation`]), acting with
+//! its categorical policy alone (the argmax of a sample; the mode in evaluation).
 
-use tch::{Kind, Tensor};
+use std::path::Path;
 
-use crate::math;
-use crate::planner::DiscreteLatentModel;
-use crate::world_model::{QParams, QReduce, WorldModel};
+use serde_json::Value;
+use tch::Device;
+use told_envs::Action;
 
-/// Q(z, a) for every action a, two random heads combined: `[..., latent] -> [..., n]`.
-pub fn q_every_action(m: &WorldModel, z: &Tensor, reduce: QReduce, params: QParams, train: bool) -> Tensor {
-    let n = m.action_dim;
-    let mut shape = z.size();
-    let latent = shape.pop().expect("a latent dim");
-    let mut zs = shape.clone();
-    zs.extend([n, latent]);
-    let z_rep = z.unsqueeze(-2).expand(&zs, false);
-    let mut ashape = shape.clone();
-    ashape.extend([n, n]);
-    let eye = Tensor::eye(n, (Kind::Float, z.device())).expand(&ashape, false);
-    m.q(&z_rep, &eye, reduce, params, train).squeeze_dim(-1)
+use super::actor;
+use super::learner::{Learner, UpdateInfo};
+use super::objective::Expectation;
+use super::{Agent, Transition};
+use crate::config::Resolved;
+use crate::{Error, Result};
+
+/// The bare TOLD agent (discrete actions, no planning).
+pub struct Told {
+    learner: Learner,
+    objective: Expectation,
 }
 
-/// The TD target's value of z': `sum_a pi(a|z') Q_target_min(z', a)`, or its max over a.
-/// `[..., latent] -> [..., 1]`.
-pub fn next_value(m: &WorldModel, next_z: &Tensor, use_max: bool) -> Tensor {
-    let q = q_every_action(m, next_z, QReduce::Min, QParams::Target, false);
-    if use_max {
-        q.amax(-1, true)
-    } else {
-        (m.pi_probs(next_z) * q).sum_dim_intlist(-1, true, Kind::Float)
-    }
-}
-
-/// The policy's expected Q and its entropy on (detached) latents: `(sum_a pi Q_avg [..., 1],
-/// H(pi) [..., 1])`, exact and differentiable in pi's parameters (no sampling: the seed
-/// paper's sampled one-hot action carried no gradient from Q).
-pub fn policy_terms(m: &WorldModel, zs: &Tensor) -> (Tensor, Tensor) {
-    let pi = m.pi(zs);
-    let q = q_every_action(m, zs, QReduce::Avg, QParams::Detached, true);
-    let probs = pi.probs.expect("a discrete model");
-    ((probs * q).sum_dim_intlist(-1, true, Kind::Float), pi.entropy)
-}
-
-/// The world model as MCTS sees it: edges give rewards from the parent's latent, leaves
-/// are valued by `V(z) = sum_a pi(a|z) Q_avg(z, a)`.
-impl DiscreteLatentModel for WorldModel {
-    fn num_actions(&self) -> i64 {
-        self.action_dim
-    }
-
-    fn recurrent(&self, z: &Tensor, a: &Tensor) -> (Tensor, Tensor) {
-        let one_hot = a.one_hot(self.action_dim).to_kind(Kind::Float);
-        let r = math::two_hot_inv(&self.reward_logits(z, &one_hot), &self.bins).squeeze_dim(-1);
-        (r, self.next(z, &one_hot))
-    }
-
-    fn prior_and_value(&self, z: &Tensor) -> (Tensor, Tensor) {
-        let probs = self.pi_probs(z);
-        let q = q_every_action(self, z, QReduce::Avg, QParams::Online, false);
-        let v = (&probs * q).sum_dim_intlist(-1, false, Kind::Float);
-        (probs, v)
-    }
-
-    fn continuation(&self, z: &Tensor) -> Option<Tensor> {
-        self.termination_logit(z).map(|l| (-l).sigmoid().squeeze_dim(-1))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::Config;
-    use tch::Device;
-
-    fn model() -> WorldModel {
-        let mut c = Config::preset("1").unwrap();
-        c.apply(&["enc_dim=16", "mlp_dim=16", "latent_dim=8"]).unwrap();
-        tch::manual_seed(3);
-        let m = WorldModel::new(&c, 4, 3, true, Device::Cpu);
-        // Give Q a non-trivial last layer (it starts at zero), so actions differ in value.
-        tch::no_grad(|| {
-            for p in m.qs.params() {
-                let mut p = p.shallow_clone();
-                let _ = p.g_add_(&(p.randn_like() * 0.5));
-            }
-        });
-        m
-    }
-
-    fn pi_grad_norm(m: &WorldModel) -> f64 {
-        m.pi.params().iter().map(|p| if p.grad().defined() { p.grad().square().sum(Kind::Float).double_value(&[]) } else { 0.0 }).sum::<f64>().sqrt()
-    }
-
-    #[test]
-    fn the_policy_objective_has_a_gradient_from_q() {
-        let m = model();
-        let z = m.encode(&Tensor::randn([32, 4], (Kind::Float, Device::Cpu))).detach();
-        // Ours: the exact expectation over actions; Q alone (no entropy) moves the policy.
-        let (v, _h) = policy_terms(&m, &z);
-        v.sum(Kind::Float).backward();
-        let ours = pi_grad_norm(&m);
-        assert!(ours > 1e-4, "the expected-Q objective must reach the policy: {ours}");
-        for p in m.pi.params() {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
+impl Told {
+    /// A fresh agent for a discrete task.
+    pub fn new(cfg: Resolved, seed: u64, device: Device) -> Result<Self> {
+        if !cfg.task().discrete {
+            return Err(Error::Config("told needs discrete actions: use tdmpc2 for a continuous task".into()));
         }
-        // The seed's: Q of a sampled one-hot action carries no gradient to the policy.
-        let a = m.pi(&z).action;
-        let q = m.q(&z, &a, QReduce::Avg, QParams::Detached, false);
-        let _ = q.sum(Kind::Float).f_backward();
-        assert_eq!(pi_grad_norm(&m), 0.0);
+        let objective = Expectation { td_target: cfg.config().td_target };
+        Ok(Told { learner: Learner::new(cfg, seed, device, None)?, objective })
     }
 
-    #[test]
-    fn q_every_action_equals_q_of_each_one_hot() {
-        let m = model();
-        let z = m.encode(&Tensor::randn([5, 4], (Kind::Float, Device::Cpu)));
-        // With num_q = 2 both heads are drawn: the average does not depend on the draw.
-        tch::manual_seed(11);
-        let all = q_every_action(&m, &z, QReduce::Avg, QParams::Online, false);
-        for a in 0..3 {
-            tch::manual_seed(11);
-            let one = Tensor::from_slice(&[a]).one_hot(3).to_kind(Kind::Float).expand([5, 3], false);
-            let q = m.q(&z, &one, QReduce::Avg, QParams::Online, false).squeeze_dim(-1);
-            let want = all.select(-1, a);
-            let diff = ((&want - &q).abs() / (want.abs() + 1.0)).max().double_value(&[]);
-            assert!(diff < 1e-5, "action {a}: relative difference {diff}");
+    /// One update on a sampled batch.
+    pub fn update_once(&mut self) -> Result<UpdateInfo> {
+        self.learner.update_once(&self.objective)
+    }
+}
+
+impl Agent for Told {
+    fn name(&self) -> &str {
+        "told"
+    }
+
+    fn act(&mut self, obs: &[&[f32]], _t0: &[bool], eval: bool) -> Result<Vec<Action>> {
+        if let Some(random) = self.learner.seed_actions(obs.len(), eval) {
+            return Ok(random);
         }
+        let idx = actor::prior(&mut self.learner, obs, eval).argmax(-1, false);
+        super::discrete_actions(&idx)
     }
 
-    #[test]
-    fn max_and_expectation_targets_bound_each_other() {
-        let m = model();
-        let z = m.encode(&Tensor::randn([16, 4], (Kind::Float, Device::Cpu)));
-        tch::manual_seed(5);
-        let e = next_value(&m, &z, false);
-        tch::manual_seed(5);
-        let mx = next_value(&m, &z, true);
-        assert!((mx - e).min().double_value(&[]) >= -1e-5, "max over actions is at least the expectation");
+    fn observe(&mut self, t: &Transition<'_>) -> Result<()> {
+        self.learner.observe(t, None)
     }
+
+    fn update(&mut self, env_step: u64) -> Result<Option<Value>> {
+        self.learner.update(env_step, &self.objective)
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        self.learner.load(dir)
+    }
+
+    learner_methods!();
 }

@@ -31,10 +31,10 @@
 use tch::{Kind, Tensor};
 
 use super::LatentModel;
-use crate::config::{Config, Derived};
 use crate::draws;
 
-/// MPPI's hyper-parameters (TD-MPC2's names; see [`Config`] for each key's meaning).
+/// MPPI's hyper-parameters (TD-MPC2's names; see [`crate::config::Config`] for each key's meaning). A run's come from
+/// [`crate::config::Resolved::mppi`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct MppiConfig {
     /// Planning horizon H (at least 1).
@@ -79,29 +79,6 @@ pub struct MppiConfig {
 /// model call costs about the same at 64 rows as at 128 and 1.2-1.9x more per row at 256-1280.
 pub const CPU_CHUNK_ROWS: i64 = 128;
 
-impl MppiConfig {
-    /// The planner's settings for a run: the MPPI keys of `cfg`, the derived discount,
-    /// iterations (+2 for large action spaces) and action dimension of `derived`.
-    pub fn from_config(cfg: &Config, derived: &Derived) -> Self {
-        MppiConfig {
-            horizon: cfg.horizon,
-            iterations: derived.iterations,
-            num_samples: cfg.num_samples,
-            num_elites: cfg.num_elites,
-            num_pi_trajs: cfg.num_pi_trajs,
-            min_std: cfg.min_std,
-            max_std: cfg.max_std,
-            temperature: cfg.temperature,
-            discount: derived.discount,
-            terminal_q: cfg.terminal_q,
-            action_dim: derived.action_dim as i64,
-            eval_mean: cfg.mppi_eval_mean,
-            soft_termination: cfg.mppi_soft_termination,
-            chunk_rows: CPU_CHUNK_ROWS,
-        }
-    }
-}
-
 /// The planner and its warm-start state (the previous call's final mean).
 #[derive(Debug)]
 pub struct Mppi {
@@ -111,7 +88,7 @@ pub struct Mppi {
 }
 
 impl Mppi {
-    /// Panics on settings no plan can run with (the checks of [`Config::validate`]).
+    /// Panics on settings no plan can run with (the checks of [`crate::config::Config::validate`]).
     pub fn new(cfg: MppiConfig) -> Self {
         let c = &cfg;
         assert!(

@@ -46,16 +46,10 @@ pub use search::{SearchOutput, dirichlet_noise, sample_by_visits, search, search
 pub use table::{TableModel, TreeOpsBench, bench_tree_ops, search_table};
 pub use tree::Tree;
 
-/// How pUCT normalises Q values (Gumbel search ignores it: it uses completed Q values).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum QNorm {
-    /// MuZero's: min-max over every Q value seen in this search; unvisited actions 0.
-    MinMax,
-    /// mctx's `qtransform_by_parent_and_siblings`; unvisited actions 0.
-    ParentAndSiblings,
-}
+pub use crate::config::QNorm;
 
-/// Gumbel MuZero's settings (mctx's names and defaults).
+/// Gumbel MuZero's settings (mctx's names). A run's come from
+/// [`crate::config::Resolved::search`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GumbelConfig {
     /// Actions sampled without replacement at the root: `k = min(A, max_considered)`.
@@ -71,17 +65,17 @@ pub struct GumbelConfig {
     pub use_mixed_value: bool,
 }
 
-impl Default for GumbelConfig {
-    fn default() -> Self {
-        GumbelConfig {
+impl GumbelConfig {
+    /// mctx's `gumbel_muzero_policy` defaults (the constants TOLD-ZERO keeps, and what the
+    /// golden tests against mctx use).
+    pub const MCTX: GumbelConfig = GumbelConfig {
             max_considered: 16,
             gumbel_scale: 1.0,
             value_scale: 0.1,
             maxvisit_init: 50.0,
             rescale_values: true,
             use_mixed_value: true,
-        }
-    }
+    };
 }
 
 /// Which search runs.
@@ -94,7 +88,7 @@ pub enum SearchKind {
     Gumbel(GumbelConfig),
 }
 
-/// The search's hyper-parameters (SPEC §3 defaults).
+/// The search's hyper-parameters. A run's come from [`crate::config::Resolved::search`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchConfig {
     /// Simulations per root (each expands one node per root).
@@ -114,9 +108,10 @@ pub struct SearchConfig {
     pub kind: SearchKind,
 }
 
-impl Default for SearchConfig {
-    fn default() -> Self {
-        SearchConfig {
+impl SearchConfig {
+    /// MuZero's pseudocode constants (c1, c2, Dirichlet noise) with 25 simulations and
+    /// discount 0.99: the settings the tests against MuZero's and mctx's code start from.
+    pub const MUZERO: SearchConfig = SearchConfig {
             num_simulations: 25,
             c1: 1.25,
             c2: 19652.0,
@@ -125,8 +120,7 @@ impl Default for SearchConfig {
             dirichlet_fraction: 0.25,
             qnorm: QNorm::MinMax,
             kind: SearchKind::Puct,
-        }
-    }
+    };
 }
 
 impl SearchConfig {

@@ -10,7 +10,7 @@ use super::select::{
 };
 use super::tree::{ROOT, Tree};
 use super::{GumbelConfig, SearchConfig, SearchKind};
-use crate::frozen::FrozenModel;
+use crate::inference::FrozenModel;
 use crate::planner::DiscreteLatentModel;
 
 /// What a search returns. `B` roots, `A` actions; `[B, A]` arrays are row-major.

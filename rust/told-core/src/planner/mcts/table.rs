@@ -264,7 +264,7 @@ pub fn bench_tree_ops(
     let model = TableModel::random(64, num_actions, 0);
     let roots: Vec<i64> = (0..num_roots as i64).map(|i| i % 64).collect();
     let z = model.latents(&roots);
-    let cfg = SearchConfig { num_simulations, kind, ..SearchConfig::default() };
+    let cfg = SearchConfig { num_simulations, kind, ..SearchConfig::MUZERO };
     let _ = search(&model, &z, &cfg, None, None);
     let m0 = model.model_time();
     let t0 = Instant::now();

@@ -10,12 +10,12 @@ use super::tree::ROOT;
 use super::*;
 
 fn puct(num_simulations: usize, discount: f64, qnorm: QNorm) -> SearchConfig {
-    SearchConfig { num_simulations, discount, qnorm, ..SearchConfig::default() }
+    SearchConfig { num_simulations, discount, qnorm, ..SearchConfig::MUZERO }
 }
 
 fn gumbel_cfg(num_simulations: usize, max_considered: usize) -> SearchConfig {
-    let g = GumbelConfig { max_considered, ..GumbelConfig::default() };
-    SearchConfig { num_simulations, discount: 0.9, kind: SearchKind::Gumbel(g), ..SearchConfig::default() }
+    let g = GumbelConfig { max_considered, ..GumbelConfig::MCTX };
+    SearchConfig { num_simulations, discount: 0.9, kind: SearchKind::Gumbel(g), ..SearchConfig::MUZERO }
 }
 
 /// A two-armed bandit: state 0 is the root; arm a leads to absorbing state 1 + a, whose
@@ -303,7 +303,7 @@ fn gumbel_select_action_returns_the_gumbel_action() {
 #[test]
 #[ignore = "benchmark: prints tree-ops throughput; run with --ignored --nocapture"]
 fn bench_tree_ops_prints_throughput() {
-    for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::default())] {
+    for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::MCTX)] {
         let r = bench_tree_ops(8, 50, 2, 200, kind);
         println!(
             "{kind:?}: 8 roots x 50 sims x 2 actions: {:.0} root-sims/s overall, {:.0} root-sims/s tree ops alone \

@@ -111,7 +111,7 @@ impl DenseMlp {
                 match l.act {
                     Act::Mish => {
                         let x = row.to_vec();
-                        crate::kernels::mish_slice(&x, row);
+                        crate::inference::kernels::mish_slice(&x, row);
                     }
                     Act::SimNorm(group) => simnorm(row, group as usize),
                     Act::Identity => {}
@@ -134,7 +134,7 @@ fn affine_rows(x: &[f32], w: &[f32], y: &mut [f32], rows: usize) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: the CPU has the features the variant is compiled for (checked at run time).
     #[allow(unsafe_code)]
-    match crate::kernels::simd_width() {
+    match crate::inference::kernels::simd_width() {
         512 => return unsafe { affine_rows_avx512(x, w, y, k, n) },
         256 => return unsafe { affine_rows_avx2(x, w, y, k, n) },
         _ => {}
@@ -419,7 +419,7 @@ mod tests {
     fn frozen_heads_equal_the_libtorch_model() {
         // The model's weights and the latents come from libtorch's global RNG: its own process, so that
         // tests running beside it cannot move the draws (and the checks that they explore).
-        crate::test_util::in_own_process("frozen::tests::frozen_heads_equal_the_libtorch_model", || {
+        crate::test_util::in_own_process("inference::frozen::tests::frozen_heads_equal_the_libtorch_model", || {
             let m = model(2, true, 1);
             let f = FrozenModel::new(&m);
             let z = tch::no_grad(|| m.encode(&(Tensor::randn([7, 4], (Kind::Float, Device::Cpu)) * 2.0)));
@@ -446,15 +446,15 @@ mod tests {
     fn frozen_search_is_the_libtorch_search() {
         // The model's weights and the latents come from libtorch's global RNG: its own process, so that
         // tests running beside it cannot move the draws (and the checks that they explore).
-        crate::test_util::in_own_process("frozen::tests::frozen_search_is_the_libtorch_search", || {
+        crate::test_util::in_own_process("inference::frozen::tests::frozen_search_is_the_libtorch_search", || {
             let m = model(2, false, 2);
             let f = FrozenModel::new(&m);
             let z = tch::no_grad(|| m.encode(&(Tensor::randn([5, 4], (Kind::Float, Device::Cpu)) * 2.0)));
             let zf = floats(&z);
             let noise = Tensor::randn([5, 3], (Kind::Double, Device::Cpu));
             let noise_f: Vec<f64> = Vec::<f64>::try_from(noise.view([-1])).unwrap();
-            for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::default())] {
-                let cfg = SearchConfig { num_simulations: 30, discount: 0.97, kind, ..SearchConfig::default() };
+            for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::MCTX)] {
+                let cfg = SearchConfig { num_simulations: 30, discount: 0.97, kind, ..SearchConfig::MUZERO };
                 let gumbel = matches!(kind, SearchKind::Gumbel(_));
                 let torch = mcts::search(&m, &z, &cfg, None, gumbel.then_some(&noise));
                 let ours = mcts::search_frozen(&f, &zf, &cfg, None, gumbel.then_some(noise_f.as_slice()));
@@ -476,7 +476,7 @@ mod tests {
 
     #[test]
     fn four_heads_draw_two_as_libtorch_does() {
-        crate::test_util::in_own_process("frozen::tests::four_heads_draw_two_as_libtorch_does", || {
+        crate::test_util::in_own_process("inference::frozen::tests::four_heads_draw_two_as_libtorch_does", || {
             let m = model(4, false, 3);
             let f = FrozenModel::new(&m);
             let z = tch::no_grad(|| m.encode(&Tensor::randn([6, 4], (Kind::Float, Device::Cpu))));

@@ -1,6 +1,8 @@
 //! Running the project's Python on a script that reads one JSON request on stdin and writes one
-//! JSON answer on stdout: the reference computations the tests compare against (gymnasium,
-//! PyTorch, mctx) and the gymnasium side of `told bench envs`.
+//! JSON answer on stdout: the gymnasium side of `told bench envs`, the Python that `told sweep
+//! --ray` and `--rerun` start, and the reference computations the tests compare against
+//! (gymnasium, PyTorch, mctx). The scripts themselves live outside the crates (tests/,
+//! rust/told-cli/src/ray_driver.py).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -100,7 +100,7 @@ fn simd() -> Simd {
     })
 }
 
-/// The widest vector units of this CPU, for other kernels (e.g. [`crate::frozen`]'s) that
+/// The widest vector units of this CPU, for other kernels (e.g. [`crate::inference::frozen`]'s) that
 /// compile loops for each: 512 (AVX-512F and FMA), 256 (AVX2 and FMA) or 0 (baseline).
 #[cfg(target_arch = "x86_64")]
 pub fn simd_width() -> u32 {
@@ -334,7 +334,7 @@ mod tests {
 
     #[test]
     fn split_over_threads_gives_the_same_result() {
-        crate::test_util::in_own_process("kernels::tests::split_over_threads_gives_the_same_result", || {
+        crate::test_util::in_own_process("inference::kernels::tests::split_over_threads_gives_the_same_result", || {
             // Not a multiple of the chunk, so the last chunk is shorter.
             let n = 3 * PARALLEL_MIN as i64 + 5;
             let x = (Tensor::arange(n, (Kind::Float, Device::Cpu)) * 1e-4 - 10.0).set_requires_grad(true);

@@ -1,0 +1,89 @@
+//! The actors: how an agent turns latents into actions.
+//!
+//! - [`prior`]: the policy prior alone (TD-MPC2 without MPPI, bare TOLD).
+//! - [`MppiActor`]: TD-MPC2's MPPI over the latent model, warm-started per root.
+//! - [`SearchActor`]: TOLD-ZERO's batched tree search (pUCT or Gumbel), acting by visit counts.
+//!
+//! Each act reseeds libtorch from the learner's draw counter first, so a resumed run acts as
+//! an uninterrupted one would.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tch::Tensor;
+
+use super::learner::Learner;
+use crate::planner::mcts::{self, SearchConfig};
+use crate::planner::mppi::Mppi;
+use crate::Result;
+
+/// The policy prior's actions for a batch of observations: the mean (evaluation) or a sample
+/// (`[E, A]`; discrete: the one-hot choice `[E, n]`).
+pub fn prior(learner: &mut Learner, obs: &[&[f32]], eval: bool) -> Tensor {
+    learner.reseed();
+    let z = learner.encode(obs);
+    tch::no_grad(|| {
+        let pi = learner.model().pi(&z);
+        if eval { pi.mean } else { pi.action }
+    })
+}
+
+/// MPPI, with one planner (and its warm start) for collecting and one for evaluation.
+pub struct MppiActor {
+    train: Mppi,
+    eval: Mppi,
+}
+
+impl MppiActor {
+    pub fn new(learner: &Learner) -> Self {
+        let cfg = learner.resolved().mppi();
+        MppiActor { train: Mppi::new(cfg.clone()), eval: Mppi::new(cfg) }
+    }
+
+    /// Plans one action per observation `[E, A]`; `t0[e]`: env e is at its episode's start.
+    pub fn act(&mut self, learner: &mut Learner, obs: &[&[f32]], t0: &[bool], eval: bool) -> Tensor {
+        learner.reseed();
+        let z = learner.encode(obs);
+        let mppi = if eval { &mut self.eval } else { &mut self.train };
+        tch::no_grad(|| mppi.plan(learner.model(), &z, t0, eval))
+    }
+
+    /// Forgets both warm starts (after a checkpoint is loaded).
+    pub fn reset(&mut self) {
+        self.train.reset();
+        self.eval.reset();
+    }
+}
+
+/// The tree search, and the search policy of its last collecting search (the teacher's
+/// target, stored with that step's transition).
+pub struct SearchActor {
+    cfg: SearchConfig,
+    last_policy: Option<Vec<f32>>,
+}
+
+impl SearchActor {
+    pub fn new(learner: &Learner) -> Self {
+        SearchActor { cfg: learner.resolved().search(), last_policy: None }
+    }
+
+    /// One batched search from every observation's latent, on the learner's search model
+    /// (the CPU copy on the CPU); visit counts sampled with `temperature` while collecting,
+    /// the argmax in evaluation. Returns the action indices `[E]`.
+    pub fn act(&mut self, learner: &mut Learner, obs: &[&[f32]], eval: bool, temperature: f64) -> Result<Tensor> {
+        let seed = learner.reseed();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let z = learner.encode(obs);
+        let rng_opt: Option<&mut dyn rand::RngCore> = if eval { None } else { Some(&mut rng) };
+        let out = learner.search_model().search(&z, &self.cfg, rng_opt);
+        let actions = mcts::select_action(&out, if eval { 0.0 } else { temperature }, &mut rng);
+        if !eval {
+            self.last_policy = Some(out.action_weights[..out.num_actions].iter().map(|&w| w as f32).collect());
+        }
+        Ok(Tensor::from_slice(&actions))
+    }
+
+    /// The last collecting search's policy, once (none for the seed phase's random actions).
+    pub fn take_policy(&mut self) -> Option<Vec<f32>> {
+        self.last_policy.take()
+    }
+}

@@ -1,0 +1,42 @@
+//! Inference without libtorch's per-op cost: the CPU path of the tree search.
+//!
+//! - [`frozen`]: [`FrozenModel`], a plain-Rust copy of the world model's search heads
+//!   (dynamics, reward, policy, Q, termination), made from the libtorch model.
+//! - [`kernels`]: fused, vectorised Mish kernels, used by the frozen copy and by the libtorch
+//!   layers' forward on the CPU.
+//!
+//! [`SearchModel`] is the one interface the search actor sees: the libtorch world model (any
+//! device) or its frozen CPU copy. The learner owns the copy and drops it whenever the
+//! parameters change (an update, a load, [`crate::agent::Learner::model_mut`]), so a search
+//! always runs on the current parameters; nothing else has to be told.
+
+pub mod frozen;
+pub mod kernels;
+
+pub use frozen::FrozenModel;
+
+use rand::RngCore;
+use tch::{Kind, Tensor};
+
+use crate::planner::mcts::{self, SearchConfig, SearchOutput};
+use crate::world_model::WorldModel;
+
+/// A model the tree search runs on.
+pub trait SearchModel {
+    /// One batched search from the root latents `z` `[B, latent]` (see [`mcts::search`]);
+    /// `rng`: noise while collecting, `None` in evaluation.
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput;
+}
+
+impl SearchModel for WorldModel {
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput {
+        tch::no_grad(|| mcts::search(self, z, cfg, rng, None))
+    }
+}
+
+impl SearchModel for FrozenModel {
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput {
+        let zf = Vec::<f32>::try_from(z.to_kind(Kind::Float).contiguous().view([-1])).expect("float latents");
+        mcts::search_frozen(self, &zf, cfg, rng, None)
+    }
+}

@@ -10,7 +10,7 @@ column and a return column) drawn beside them and labelled as such.
 from __future__ import annotations
 
 import argparse
-import csv
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -19,21 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-
-def read_curve(path: Path, step_col: str | None = None, value_col: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    cols = list(rows[0].keys())
-    sc = step_col or next(c for c in cols if c.lower() == "step")
-    vc = value_col or next(c for c in cols if c != sc and c.lower() in ("reward", "episode_reward", "return"))
-    return np.array([float(r[sc]) for r in rows]), np.array([float(r[vc]) for r in rows])
-
-
-def bootstrap_band(values: np.ndarray, rng: np.random.Generator, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
-    """95% percentile bootstrap CI of the mean over seeds (axis 0), per step."""
-    idx = rng.integers(0, values.shape[0], size=(n, values.shape[0]))
-    means = values[idx].mean(axis=1)
-    return np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from told_harness.runs import load_variant, read_curve  # noqa: E402
+from told_harness.stats import bootstrap_band  # noqa: E402
 
 
 def main() -> None:
@@ -48,15 +36,12 @@ def main() -> None:
     rng = np.random.default_rng(0)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for variant in sorted(p for p in args.root.iterdir() if p.is_dir() and (keep is None or p.name in keep)):
-        curves = [read_curve(run / "eval.csv") for run in sorted(variant.glob("seed_*")) if (run / "eval.csv").exists()]
-        if not curves:
+        v = load_variant(variant)
+        if v is None:
             continue
-        n = min(len(s) for s, _ in curves)
-        steps = curves[0][0][:n]
-        vals = np.stack([v[:n] for _, v in curves])
-        lo, hi = bootstrap_band(vals, rng)
-        line, = ax.plot(steps, vals.mean(axis=0), label=f"ours: {variant.name} ({len(curves)} seeds)")
-        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+        lo, hi = bootstrap_band(v.returns, rng)
+        line, = ax.plot(v.steps, v.mean(), label=f"ours: {v.name} ({v.n} seeds)")
+        ax.fill_between(v.steps, lo, hi, color=line.get_color(), alpha=0.2)
     for spec in args.ref:
         label, path = spec.split("=", 1)
         s, v = read_curve(Path(path))

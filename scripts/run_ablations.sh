@@ -13,7 +13,7 @@
 # Steps: scripts/bootstrap.sh; with --quick, the random-policy baseline on every task
 # (results/quick/random, summarised in results/quick/baseline.md); `told sweep --profile quick|full`
 # over benchmarks/fig*.toml and benchmarks/beyond_*.toml (each spec's [quick] table says how it
-# differs from the paper); `python -m lightzero_adapter.plots` for the figures and the report.
+# differs from the paper); `python -m told_harness.plots` for the figures and the report.
 #
 # Runs already complete are REUSED, never rerun: a run folder whose run.json is complete and
 # matches the spec (algorithm, task, seed, steps, every config key) is skipped, and an interrupted
@@ -147,7 +147,7 @@ if [ "$plots" = 1 ]; then
       done
     fi
   } >"$extra"
-  python -m lightzero_adapter.plots "${all_specs[@]}" --profile "$mode" --figures "$figures" --report "$report" --append "$extra" || failed=1
+  python -m told_harness.plots "${all_specs[@]}" --profile "$mode" --figures "$figures" --report "$report" --append "$extra" || failed=1
   rm -f "$extra"
 fi
 echo "==> run_ablations.sh --$mode: $(( $(date +%s) - start )) s; figures in $figures/, report $report"

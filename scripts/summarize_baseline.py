@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import csv
-import json
 import statistics
 import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from told_harness.runs import read_eval, read_header  # noqa: E402
 
 
 def main(root: str) -> None:
@@ -14,16 +15,14 @@ def main(root: str) -> None:
     for task_dir in sorted(Path(root).iterdir()):
         returns, seeds, steps = [], [], None
         for run in sorted(task_dir.glob("seed_*")):
-            head = json.loads((run / "run.json").read_text())
+            head = read_header(run)
             if head.get("status") != "complete":
                 continue
-            with open(run / "eval.csv", newline="") as f:
-                evals = list(csv.DictReader(f))
-            returns += [float(r["reward"]) for r in evals]
+            returns += [r["reward"] for r in read_eval(run / "eval.csv")]
             seeds.append(int(head["seed"]))
             steps = head["config"]["steps"]
         if returns:
-            env = json.loads((next(task_dir.glob("seed_*")) / "run.json").read_text())["env"]
+            env = read_header(next(task_dir.glob("seed_*")))["env"]
             sd = statistics.pstdev(returns) if len(returns) > 1 else 0.0
             rows.append((env, len(seeds), steps, statistics.fmean(returns), sd))
     print("# Random-policy baseline\n")

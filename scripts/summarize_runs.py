@@ -17,15 +17,12 @@ evaluations from that one on at or above --threshold, and whether that share is 
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import statistics
+import sys
 from pathlib import Path
 
-
-def read_eval(path: Path) -> list[dict[str, float]]:
-    with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from told_harness.runs import read_eval, read_header  # noqa: E402
 
 
 def first_reach(rows: list[dict[str, float]], threshold: float) -> float | None:
@@ -85,7 +82,7 @@ def main() -> None:
         for run in sorted(runs, key=lambda p: int(p.name[5:])):
             if not (run / "eval.csv").exists():
                 continue
-            head = json.loads((run / "run.json").read_text())
+            head = read_header(run)
             rows = read_eval(run / "eval.csv")
             if not rows:
                 continue

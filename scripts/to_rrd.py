@@ -4,7 +4,7 @@
 
 Every folder under the given ones that holds a run.json is a run; it is named by its path
 relative to the folder given (e.g. `fig4a/mppi/seed_0`). The logging is
-`lightzero_adapter/rerun_sink.py`'s, the same as `told train --rerun` streams live.
+`told_harness/rerun_sink.py`'s, the same as `told train --rerun` streams live.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "lightzero_adapter"))
-import rerun_sink  # noqa: E402  (the module alone: no torch, no extension module)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from told_harness import rerun_sink  # noqa: E402  (no torch, no extension module)
 
 
 def main() -> int:

@@ -1,23 +1,23 @@
-"""lightzero_adapter.plots on small synthetic run folders: the statistics, the claim verdicts,
-the figures and the report."""
+"""told_harness (runs, stats, claims, plots) on small synthetic run folders: the statistics, the
+claim verdicts, the figures and the report; the variants of a spec are `told sweep --status`'s."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
+import shutil
+import stat
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import stats as scipy_stats
 
-ROOT = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("told_plots", ROOT / "lightzero_adapter" / "plots.py")
-plots = importlib.util.module_from_spec(_spec)
-sys.modules["told_plots"] = plots  # the module alone: no torch, no extension module
-_spec.loader.exec_module(plots)
+from told_harness import claims, plots, runs
+from told_harness import stats as hstats
+
+TOLD = shutil.which("told")
+needs_told = pytest.mark.skipif(TOLD is None, reason="the spec's variants come from told sweep --status: needs the told binary on PATH (eval \"$(scripts/bootstrap.sh --env)\")")
 
 
 def write_run(d: Path, seed: int, steps: list[int], returns: list[float], status: str = "complete") -> None:
@@ -149,6 +149,8 @@ why = "needs other runs"
 
 @pytest.fixture()
 def demo(tmp_path: Path):
+    if TOLD is None:
+        pytest.skip("the spec's variants come from told sweep --status: needs the told binary on PATH")
     out = tmp_path / "runs"
     for name, curves in CURVES.items():
         for seed, ys in enumerate(curves):
@@ -159,7 +161,8 @@ def demo(tmp_path: Path):
         write_run(tmp_path / "other" / "sez" / f"seed_{seed}", seed, STEPS, [10, 20, 30, 40, 50])
     spec_path = tmp_path / "demo.toml"
     spec_path.write_text(SPEC.format(out=out.as_posix()))
-    spec = plots.load_runs(plots.load_spec(spec_path, "quick"))
+    # The folders' run.json are not told train's: told sweep --status says they hold other runs.
+    spec = runs.load_runs(runs.load_spec(spec_path, "quick"), read_different=True)
     return tmp_path, spec
 
 
@@ -171,25 +174,63 @@ def test_loading_follows_the_sweep_layout(demo):
     assert fast.label == "fast learner" and fast.n == 3 and fast.complete == 3
     np.testing.assert_array_equal(fast.steps, STEPS)
     np.testing.assert_allclose(fast.mean(), np.mean(CURVES["fast"], axis=0))
-    np.testing.assert_allclose(fast.final(), np.mean(np.array(CURVES["fast"])[:, -plots.FINAL_EVALS:], axis=1))
+    np.testing.assert_allclose(fast.final(), np.mean(np.array(CURVES["fast"])[:, -hstats.FINAL_EVALS:], axis=1))
 
 
 def test_folders_holding_other_runs_are_left_out(demo):
     _, spec = demo
     bad = spec.out / "fast" / "seed_1"
-    status = [{"dir": str(bad), "state": "different", "why": "seed_1 holds a different run (td_steps)"}, {"dir": str(spec.out / "slow" / "seed_0"), "state": "complete", "why": ""}]
-    spec = plots.load_runs(spec, status)
+    status = runs.sweep_status(spec)
+    for s in status:
+        if s["state"] == "different":
+            s.update(state="complete", why="")
+        if Path(s["dir"]) == bad:
+            s.update(state="different", why="seed_1 holds a different run (td_steps)")
+    spec = runs.load_runs(spec, status)
     fast = spec.variants[0]
     assert fast.seeds == [0, 2]
     np.testing.assert_allclose(fast.mean(), np.mean(np.array(CURVES["fast"])[[0, 2]], axis=0))
     assert spec.variants[1].n == 3
     assert spec.excluded == [(str(bad), "seed_1 holds a different run (td_steps)")]
+    assert runs.load_runs(spec, status, read_different=True).variants[0].seeds == [0, 1, 2]
+
+
+def test_the_variants_and_their_labels_are_told_sweeps(demo):
+    _, spec = demo
+    status = runs.sweep_status(spec)
+    assert [(s["variant"], s["variant_label"], s["seed"], s["state"]) for s in status if s["seed"] == 0] == [
+        ("fast", "fast learner", 0, "different"), ("slow", "slow", 0, "different"), ("flat", "flat", 0, "different"),
+        ("never_run", "never_run", 0, "start"), ("big", "big", 0, "skipped"),
+    ]
+    assert "algo is null, the spec says \"told-zero\"" in status[0]["why"]
+    assert runs.load_runs(spec, status).variants == [], "every folder holds another run"
+    assert {Path(s["dir"]).parent for s in status} == {spec.out / n for n in ("fast", "slow", "flat", "never_run", "big")}
+    assert spec.skipped == ["big"]
+
+
+def test_without_told_the_plots_say_how_to_get_it(demo, monkeypatch, capsys):
+    _, spec = demo
+    monkeypatch.setenv("PATH", "")
+    with pytest.raises(runs.ToldNotFound, match=r"cargo build --release -p told-cli"):
+        runs.sweep_status(spec)
+    assert plots.main([str(spec.path), "--profile", "quick", "--figures", str(spec.path.parent / "figs")]) == 2
+    err = capsys.readouterr().err
+    assert "no `told` on PATH" in err and "scripts/bootstrap.sh" in err
+
+
+def test_a_told_too_old_to_name_the_variants_is_refused(demo, tmp_path):
+    _, spec = demo
+    old = tmp_path / "old_told"
+    old.write_text('#!/bin/sh\necho \'{"label": "demo/fast/seed_0", "dir": "runs/fast/seed_0", "state": "start", "why": ""}\'\n')
+    old.chmod(old.stat().st_mode | stat.S_IEXEC)
+    with pytest.raises(RuntimeError, match="does not name spec, variant, variant_label, seed.*rebuild it"):
+        runs.sweep_status(spec, told=str(old))
 
 
 def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
     write_run(tmp_path / "v" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
     write_run(tmp_path / "v" / "seed_1", 1, [0, 500], [5, 6], status="running")
-    v = plots.load_variant(tmp_path / "v")
+    v = runs.load_variant(tmp_path / "v")
     np.testing.assert_array_equal(v.steps, [0, 500])
     np.testing.assert_allclose(v.mean(), [3, 4])
     assert (v.n, v.complete) == (2, 1)
@@ -198,20 +239,20 @@ def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():
     rng = np.random.default_rng(0)
     spread = np.array([[0.0, 0.0], [10.0, 1.0], [20.0, 2.0], [30.0, 3.0]])
-    lo, hi = plots.bootstrap_band(spread, rng)
+    lo, hi = hstats.bootstrap_band(spread, rng)
     mean = spread.mean(axis=0)
     assert np.all(lo <= mean) and np.all(mean <= hi)
     assert np.all(lo >= spread.min(axis=0)) and np.all(hi <= spread.max(axis=0))
     assert (hi - lo)[0] > 5 * (hi - lo)[1], "ten times the spread, a much wider band"
-    lo, hi = plots.bootstrap_band(np.full((3, 2), 7.0), rng)
+    lo, hi = hstats.bootstrap_band(np.full((3, 2), 7.0), rng)
     np.testing.assert_allclose([lo, hi], 7.0)
 
 
 def test_iqm_is_rliables_interquartile_mean_with_a_ci():
     x = np.array([1.0, 2.0, 3.0, 4.0, 100.0, -50.0, 5.0, 6.0])
-    out = plots.iqm_with_ci({"a": x, "b": np.full(4, 3.0)}, reps=500)
+    out = hstats.iqm_with_ci({"a": x, "b": np.full(4, 3.0)}, reps=500)
     m, lo, hi = out["a"]
-    assert m == pytest.approx(stats.trim_mean(x, 0.25))
+    assert m == pytest.approx(scipy_stats.trim_mean(x, 0.25))
     assert lo <= m <= hi and hi - lo > 0
     assert out["b"] == pytest.approx((3.0, 3.0, 3.0))
 
@@ -219,28 +260,28 @@ def test_iqm_is_rliables_interquartile_mean_with_a_ci():
 def test_a_variants_iqm_ci_does_not_depend_on_the_others_in_the_call():
     a = np.array([1.0, 2.0, 3.0, 4.0, 100.0, -50.0, 5.0, 6.0])
     b = np.array([10.0, 0.0, 7.0, 3.0, 8.0])
-    alone = plots.iqm_with_ci({"a": a}, reps=300)["a"]
+    alone = hstats.iqm_with_ci({"a": a}, reps=300)["a"]
     np.random.rand(7)  # draws in between change nothing
-    assert plots.iqm_with_ci({"b": b, "a": a}, reps=300)["a"] == alone
-    assert plots.iqm_with_ci({"a": a, "b": b, "c": a + 1}, reps=300)["a"] == alone
+    assert hstats.iqm_with_ci({"b": b, "a": a}, reps=300)["a"] == alone
+    assert hstats.iqm_with_ci({"a": a, "b": b, "c": a + 1}, reps=300)["a"] == alone
 
 
 def test_first_reach_and_first_held():
     s = np.array([0, 1, 2, 3, 4, 5])
-    assert plots.first_reach(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1
-    assert plots.first_reach(s, np.zeros(6), 5) is None
-    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 3, "4 of 5 from step 1 on is too few"
-    assert plots.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5, hold=0.8) == 1
+    assert hstats.first_reach(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 1
+    assert hstats.first_reach(s, np.zeros(6), 5) is None
+    assert hstats.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5) == 3, "4 of 5 from step 1 on is too few"
+    assert hstats.first_held(s, np.array([0, 5, 1, 6, 6, 6]), 5, hold=0.8) == 1
     s8 = np.arange(8)
-    assert plots.first_held(s8, np.array([0, 5, 1, 1, 6, 6, 6, 6]), 5) == 4, "5 of 7 is too few"
-    assert plots.first_held(s, np.array([0, 6, 6, 6, 6, 0]), 5) is None, "the last evaluation fell"
-    assert plots.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5) is None, "two evaluations show no holding"
-    assert plots.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5, min_evals=2) == 4
+    assert hstats.first_held(s8, np.array([0, 5, 1, 1, 6, 6, 6, 6]), 5) == 4, "5 of 7 is too few"
+    assert hstats.first_held(s, np.array([0, 6, 6, 6, 6, 0]), 5) is None, "the last evaluation fell"
+    assert hstats.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5) is None, "two evaluations show no holding"
+    assert hstats.first_held(s, np.array([0, 0, 0, 0, 6, 6]), 5, min_evals=2) == 4
 
 
 def test_claim_verdicts(demo):
     root, spec = demo
-    verdicts = {c["claim"]: plots.check_claim(c, spec, root) for c in spec.claims}
+    verdicts = {c["claim"]: claims.check_claim(c, spec, root) for c in spec.claims}
     holds = {k: v.holds for k, v in verdicts.items()}
     assert holds == {
         "fast reaches 195 by 300": "holds",
@@ -270,17 +311,17 @@ def test_claim_verdicts(demo):
 
 def test_similar_and_min_steps(demo):
     root, spec = demo
-    same = plots.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "fast"]}, spec, root)
+    same = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "fast"]}, spec, root)
     assert same.holds == "holds" and "overlap" in same.text
-    short = plots.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "slow"], "min_steps": 40_000}, spec, root)
+    short = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "slow"], "min_steps": 40_000}, spec, root)
     assert short.holds == "inconclusive" and "40,000" in short.text
     with pytest.raises(ValueError, match="unknown claim test 'nope'"):
-        plots.check_claim({"claim": "x", "test": "nope", "variants": ["fast"]}, spec, root)
+        claims.check_claim({"claim": "x", "test": "nope", "variants": ["fast"]}, spec, root)
 
 
 def test_extra_runs_and_figure(demo):
     root, spec = demo
-    extra = plots.extra_runs(spec, root)
+    extra = runs.extra_runs(spec, root)
     assert [(v.label, v.n) for v in extra] == [("other harness", 2)]
     png = plots.plot_spec(spec, root / "figs" / "fig7.png", root)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

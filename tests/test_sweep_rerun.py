@@ -1,5 +1,6 @@
-"""told sweep (local pool and a local Ray instance), told sweep --status, live rerun streams
-(told train --rerun) and scripts/to_rrd.py, end to end on tiny random-policy runs."""
+"""told sweep (local pool and a local Ray instance), told sweep --status (states, and the variant
+names the plots take from it), live rerun streams (told train --rerun) and scripts/to_rrd.py,
+end to end on tiny random-policy runs."""
 
 from __future__ import annotations
 
@@ -80,6 +81,48 @@ def test_sweep_on_a_local_ray_instance(tmp_path):
     for seed in range(3):
         head = json.loads((tmp_path / f"runs/default/seed_{seed}/run.json").read_text())
         assert head["status"] == "complete" and head["config"]["seed"] == seed
+
+
+NAMED = """
+name = "named"
+[run]
+algos = [{algos}]
+tasks = [{tasks}]
+seeds = [0, 1]
+steps = 100
+out = "runs"
+[quick]
+seeds = [5]
+{settings}
+"""
+
+
+def variants(cwd: Path, algos: str, tasks: str, settings: str = "", profile: str = "full") -> list[tuple[str, str, str, int, str]]:
+    (cwd / "n.toml").write_text(NAMED.format(algos=algos, tasks=tasks, settings=settings))
+    out = told("sweep", "n.toml", "--profile", profile, "--status", cwd=cwd)
+    lines = [json.loads(line) for line in out.stdout.splitlines()]
+    for s in lines:
+        assert s["spec"] == "named" and Path(s["dir"]) == Path("runs") / s["variant"] / f"seed_{s['seed']}"
+        assert s["label"] == f"named/{s['variant']}/seed_{s['seed']}"
+    return [(s["variant"], s["setting"], s["variant_label"], s["seed"], s["state"]) for s in lines]
+
+
+def test_status_names_each_runs_variant_as_the_sweep_does(tmp_path):
+    two = '[[settings]]\nname = "a"\nlabel = "setting A"\n[[settings]]\nname = "b"\n'
+    # One algo and one task: the setting's name; with no settings, "default" labelled by the algo.
+    assert variants(tmp_path, '"random"', '"CartPole-v1"') == [("default", "default", "random", s, "start") for s in (0, 1)]
+    assert [v[:3] for v in variants(tmp_path, '"random"', '"CartPole-v1"', two)[::2]] == [("a", "a", "setting A"), ("b", "b", "b")]
+    # Several algos and tasks: algo_task[_setting] (':' in a task id becomes '_'), algo first.
+    got = variants(tmp_path, '"random", "tdmpc2"', '"CartPole-v1", "gym:Acrobot-v1"')
+    assert [v[:3] for v in got[::2]] == [
+        ("random_CartPole-v1", "default", "random"), ("random_gym_Acrobot-v1", "default", "random"),
+        ("tdmpc2_CartPole-v1", "default", "tdmpc2"), ("tdmpc2_gym_Acrobot-v1", "default", "tdmpc2"),
+    ]
+    got = variants(tmp_path, '"random", "tdmpc2"', '"CartPole-v1"', two)
+    assert [v[:3] for v in got[::2]] == [("random_a", "a", "setting A"), ("random_b", "b", "b"), ("tdmpc2_a", "a", "setting A"), ("tdmpc2_b", "b", "b")]
+    # A setting that --profile quick leaves out is listed as skipped, under the quick seeds.
+    skipping = two.replace('name = "b"\n', 'name = "b"\nquick = false\nset = ["horizon=3"]\n')
+    assert variants(tmp_path, '"random"', '"CartPole-v1"', skipping, "quick") == [("a", "a", "setting A", 5, "start"), ("b", "b", "b", 5, "skipped")]
 
 
 @pytest.mark.skipif(RERUN is None, reason="needs rerun-sdk's rerun command (scripts/requirements.txt)")

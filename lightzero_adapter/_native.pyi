@@ -1,6 +1,7 @@
 """Type stubs for ``lightzero_adapter._native`` (the Rust extension, rust/told-py)."""
 
 import os
+import pathlib
 from typing import Any, Literal, TypedDict, final
 
 import numpy as np
@@ -113,3 +114,46 @@ def config_keys() -> list[str]:
 
 def preset_config(preset: str = "cpu", overrides: list[str] = ...) -> str:
     """A preset's resolved config, overrides applied (JSON)."""
+
+class EvalRow(TypedDict):
+    step: int
+    reward: float
+    seed: int
+    reward_std: float
+    reward_min: float
+    reward_max: float
+    episodes: int
+    wall_s: float
+
+@final
+class RunWriter:
+    """A run folder being written in told's result format by told-core's writer (the one ``told
+    train`` uses): ``run.json`` (rewritten atomically at each change), ``eval.csv`` and
+    ``train.jsonl`` (each row flushed as written).
+
+    ``header`` holds what ``run.json`` says besides the writer's own fields (``start_time``,
+    ``end_time``, ``status``, ``git_revision``, ``machine``, ``command``), and at least ``seed``.
+    Python values go to JSON as themselves, non-finite floats as ``"inf"``, ``"-inf"``,
+    ``"nan"``, anything else as its ``repr``. The writer holds ``run.lock`` until ``finish``.
+
+    Raises (constructor): FileExistsError when ``dir`` holds a run (and not ``overwrite``) or
+    another process writes it; ValueError without a non-negative integer ``seed``.
+    """
+
+    def __init__(self, dir: str | os.PathLike[str], header: dict[str, Any], overwrite: bool = False) -> None: ...
+    @property
+    def dir(self) -> pathlib.Path: ...
+    @property
+    def rows(self) -> list[EvalRow]:
+        """The rows of ``eval.csv`` so far, read back from the file."""
+    @property
+    def header(self) -> dict[str, Any]:
+        """``run.json`` as it is now."""
+    def set(self, key: str, value: Any) -> None:
+        """Sets one top-level field of ``run.json``."""
+    def eval(self, step: int, returns: list[float], wall_s: float | None = None) -> EvalRow:
+        """Appends one evaluation's row (``wall_s``: default the seconds since the writer was made)."""
+    def train(self, metrics: dict[str, Any]) -> None:
+        """Appends one record of training metrics to ``train.jsonl``."""
+    def finish(self, status: str = "complete") -> None:
+        """Ends the run: status, end time, ``wall_s``, ``peak_rss_mib``; releases the lock."""

@@ -39,7 +39,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from .results import add_run_options, drop_checkpoints, run_command
+from .driver import add_run_options, drop_checkpoints, evaluation, open_run, run_command
 
 __all__ = ["ZOO_CONFIGS", "EPISODE_LENGTH", "zoo_config", "run", "main"]
 
@@ -102,7 +102,6 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
     from lzero.policy.random_policy import LightZeroRandomPolicy
     from lzero.worker import MuZeroCollector, MuZeroEvaluator
 
-    from .results import RunFolder, jsonable
 
     if eval_every < 1 or eval_episodes < 1 or max_env_step < 0:
         raise ValueError("--eval-every and --eval-episodes must be positive and --max-env-step non-negative")
@@ -162,18 +161,18 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
                                 tb_logger=None, exp_name=cfg.exp_name, policy_config=pc)
     header = {
         "algo": f"lightzero:{algo}", "entry": "lightzero_adapter.sez", "env": cfg.env.get("env_id", env),
-        "task": env, "zoo_config": module, "changes": jsonable(changes),
+        "task": env, "zoo_config": module, "changes": changes,
         "protocol": {"max_env_step": max_env_step, "eval_every": eval_every, "eval_episodes": eval_episodes},
         "replay_ratio": pc.get("replay_ratio"), "update_per_collect": pc.get("update_per_collect"),
         "num_simulations": pc.get("num_simulations"), "batch_size": pc.batch_size,
         "lightzero_version": _version("lightzero"), "ding_version": _version("DI-engine"),
-        "main_config": jsonable(main_cfg), "create_config": jsonable(create_cfg),
+        "main_config": main_cfg, "create_config": create_cfg,
     }
-    rundir = RunFolder(out, header, seed, overwrite=overwrite)
+    rundir = open_run(out, header, seed, overwrite=overwrite)
 
     def evaluate() -> None:
         _, info = evaluator.eval(None, learner.train_iter, collector.envstep)
-        rundir.evaluation(collector.envstep, info, learner.train_iter, "LightZero", quiet)
+        evaluation(rundir, collector.envstep, info, learner.train_iter, "LightZero", quiet)
         rundir.set("updates", learner.train_iter)
 
     learner.call_hook("before_run")

@@ -39,7 +39,7 @@ from typing import Any
 
 from easydict import EasyDict
 
-from .results import add_run_options, drop_checkpoints, run_command
+from .driver import add_run_options, drop_checkpoints, evaluation, open_run, run_command
 
 __all__ = ["load_config", "train", "main"]
 
@@ -98,7 +98,6 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
 
     from . import ding_envs  # noqa: F401  (registers the told_* envs)
     from . import policy as _policy  # noqa: F401  (registers the told policy)
-    from .results import RunFolder, jsonable
 
     main, create = EasyDict(copy.deepcopy(main)), EasyDict(copy.deepcopy(create))
     proto = _protocol(main)
@@ -151,13 +150,13 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
         "env_type": create.env.type, "protocol": proto, "utd": agent.utd, "seed_steps": agent.seed_steps,
         "update_to_data": f"{agent.utd} updates per env step after {agent.seed_steps} random steps "
                           f"(and {agent.seed_steps} updates at their end)",
-        "agent": described, "main_config": jsonable(main), "create_config": jsonable(create),
+        "agent": described, "main_config": main, "create_config": create,
     }
-    run = RunFolder(out, header, seed, overwrite=overwrite)
+    run = open_run(out, header, seed, overwrite=overwrite)
 
     def evaluate(step: int) -> None:
         _, info = evaluator.eval(None, learner.train_iter, step)
-        run.evaluation(step, info, agent.updates, "DI-engine", quiet)
+        evaluation(run, step, info, agent.updates, "DI-engine", quiet)
 
     learner.call_hook("before_run")
     t_train = 0.0

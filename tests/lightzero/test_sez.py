@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from lightzero_adapter import sez
-from lightzero_adapter.results import read_eval_csv
+from told_harness.runs import read_eval
 
 
 def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path: Path) -> None:
@@ -21,7 +21,7 @@ def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path
                    quiet=True, changes=small)
     assert [r["step"] for r in rows] == [0, 200, 400]
     assert all(r["episodes"] == 1 and -16.28 * 200 <= r["reward_min"] <= r["reward_max"] <= 0 for r in rows)
-    assert [r["step"] for r in read_eval_csv(tmp_path / "run" / "eval.csv")] == [0, 200, 400]
+    assert [r["step"] for r in read_eval(tmp_path / "run" / "eval.csv")] == [0, 200, 400]
     head = json.loads((tmp_path / "run" / "run.json").read_text())
     assert head["zoo_config"].endswith("pendulum_cont_sampled_efficientzero_config")
     assert head["replay_ratio"] == 0.25 and head["env_steps"] == 400
@@ -32,6 +32,12 @@ def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path
     # replay_ratio updates per collected transition once the buffer holds more than a batch
     assert head["updates"] == 0.25 * 400 and head["update_to_data"] == 0.25
     assert head["status"] == "complete"
+    # written by told-core's writer (the extension's RunWriter), as told train writes its folders:
+    # its machine fields, RFC 3339 times, train.jsonl, the lock released at the end
+    assert {"os", "arch", "cpu", "cores", "memory_gib", "torch_threads", "cuda_available"} <= set(head["machine"])
+    assert head["start_time"].endswith("Z") and head["end_time"].endswith("Z")
+    assert head["changes"]["env.stop_value"]["here"] == "inf" and head["seed"] == 1 and head["python"]
+    assert (tmp_path / "run" / "train.jsonl").exists() and not (tmp_path / "run" / "run.lock").exists()
     assert (tmp_path / "run" / "lightzero" / "log").is_dir() and not (tmp_path / "run" / "lightzero" / "ckpt").exists()
 
 

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 
 mod agent;
 mod env;
+mod results;
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -20,5 +21,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<agent::NativeAgent>()?;
     m.add_function(wrap_pyfunction!(agent::config_keys, m)?)?;
     m.add_function(wrap_pyfunction!(agent::preset_config, m)?)?;
+    m.add_class::<results::RunWriter>()?;
     Ok(())
 }

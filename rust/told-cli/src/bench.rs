@@ -1,7 +1,9 @@
 //! `told bench envs`: native env steps/s against gymnasium's own, side by side in one run.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
+
+use told_core::planner::mcts;
 
 use anyhow::{Context, bail};
 use rand::SeedableRng;
@@ -172,7 +174,6 @@ pub fn matmul_gflops() -> f64 {
 /// (one per root per simulation).
 pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, out: &Path) -> anyhow::Result<()> {
     use told_core::config::{Config, Resolved, Task};
-    use told_core::planner::mcts;
     use told_core::world_model::WorldModel;
     tch::set_num_threads(1);
     let mut rows = Vec::new();
@@ -182,7 +183,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         let cfg = Config::for_run("zero", &set, None)?;
         let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
         let scfg = Resolved::new(cfg.clone(), task)?.search();
-        let tree = mcts::bench_tree_ops(roots, simulations, actions, searches, scfg.kind);
+        let tree = bench_tree_ops(roots, simulations, actions, searches, scfg.kind);
         let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
         let obs = tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu));
         let z = tch::no_grad(|| model.encode(&obs));
@@ -234,4 +235,68 @@ fn write_report(out: &Path, mut report: Value) -> anyhow::Result<()> {
     told_core::results::write_atomic(out, serde_json::to_string_pretty(&report)?.as_bytes())?;
     eprintln!("wrote {}", out.display());
     Ok(())
+}
+
+/// Throughput of one configuration of [`bench_tree_ops`].
+#[derive(Clone, Debug, PartialEq)]
+struct TreeOpsBench {
+    num_roots: usize,
+    num_simulations: usize,
+    num_actions: usize,
+    searches: usize,
+    /// Wall time of all searches.
+    total: Duration,
+    /// Of which inside the table model's calls.
+    model: Duration,
+    /// Root-simulations (one per root per simulation) per second, model included.
+    sims_per_sec: f64,
+    /// Root-simulations per second of everything but the model calls: selection, backup,
+    /// latent gathers and writes, copies to the CPU.
+    tree_sims_per_sec: f64,
+    /// Root-simulations per second of the same searches without tensors
+    /// ([`search_table`]): selection, expansion and backup, and reading the tables.
+    tree_only_sims_per_sec: f64,
+}
+
+/// Times `searches` pUCT searches (after one warm-up) of `num_roots` roots with
+/// `num_simulations` simulations over a random 64-state table model with `num_actions`
+/// actions, on the CPU, and separates the time inside the model from the rest.
+fn bench_tree_ops(
+    num_roots: usize,
+    num_simulations: usize,
+    num_actions: usize,
+    searches: usize,
+    kind: mcts::SearchKind,
+) -> TreeOpsBench {
+    let model = mcts::TableModel::random(64, num_actions, 0);
+    let roots: Vec<i64> = (0..num_roots as i64).map(|i| i % 64).collect();
+    let z = model.latents(&roots);
+    let cfg = mcts::SearchConfig { num_simulations, kind, ..mcts::SearchConfig::MUZERO };
+    let _ = mcts::search(&model, &z, &cfg, None, None);
+    let m0 = model.model_time();
+    let t0 = Instant::now();
+    for _ in 0..searches {
+        let _ = mcts::search(&model, &z, &cfg, None, None);
+    }
+    let total = t0.elapsed();
+    let model_dt = model.model_time() - m0;
+    let sims = (searches * num_roots * num_simulations) as f64;
+    let states: Vec<usize> = roots.iter().map(|&s| s as usize).collect();
+    let _ = mcts::search_table(&model, &states, &cfg, None, None);
+    let t1 = Instant::now();
+    for _ in 0..searches {
+        let _ = mcts::search_table(&model, &states, &cfg, None, None);
+    }
+    let tree_only = sims / t1.elapsed().as_secs_f64();
+    TreeOpsBench {
+        num_roots,
+        num_simulations,
+        num_actions,
+        searches,
+        total,
+        model: model_dt,
+        sims_per_sec: sims / total.as_secs_f64(),
+        tree_sims_per_sec: sims / (total.saturating_sub(model_dt)).as_secs_f64().max(1e-12),
+        tree_only_sims_per_sec: tree_only,
+    }
 }

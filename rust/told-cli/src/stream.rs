@@ -1,5 +1,5 @@
 //! Live rerun recordings: `told train --rerun FILE.rrd` (or `--rerun-connect ADDR`) starts the
-//! sink `lightzero_adapter/rerun_sink.py` (compiled into the binary, run by the project's Python
+//! sink `told_harness/rerun_sink.py` (compiled into the binary, run by the project's Python
 //! as `python -c`, so it needs rerun-sdk but not the package) and the run's writer pipes its
 //! records to it as JSON lines (`told_core::results::RunWriter::stream_to`). The sink must say
 //! `ready` before training starts, so a missing or broken rerun fails the command at once.
@@ -39,8 +39,8 @@ impl Target {
     }
 }
 
-/// The sink's source, `lightzero_adapter/rerun_sink.py` (also used by `scripts/to_rrd.py`).
-const SINK: &str = include_str!("../../../lightzero_adapter/rerun_sink.py");
+/// The sink's source, `told_harness/rerun_sink.py` (also used by `scripts/to_rrd.py`).
+const SINK: &str = include_str!("../../../told_harness/rerun_sink.py");
 
 /// The running sink process.
 pub struct Sink {
@@ -70,7 +70,7 @@ pub fn start(target: &Target, name: &str) -> anyhow::Result<(Sink, ChildStdin)> 
     if !ready {
         let _ = child.kill();
         let status = child.wait().ok();
-        bail!("the rerun sink (lightzero_adapter/rerun_sink.py on `{}`) did not start (exit {status:?}, said {:?}); {hint}", py.display(), line.trim());
+        bail!("the rerun sink (told_harness/rerun_sink.py on `{}`) did not start (exit {status:?}, said {:?}); {hint}", py.display(), line.trim());
     }
     let stdin = child.stdin.take().expect("piped stdin");
     Ok((Sink { child }, stdin))

@@ -74,8 +74,7 @@ pub struct Setting {
     pub name: String,
     #[serde(default)]
     pub set: Vec<String>,
-    /// A label for plots (default: the name; read by `lightzero_adapter.plots`).
-    #[allow(dead_code)]
+    /// A label for plots (default: the name; `told sweep --status` reports it as `variant_label`).
     pub label: Option<String>,
     /// Config overrides of this setting under `--profile quick` only (after `set`).
     #[serde(default)]
@@ -91,7 +90,7 @@ fn yes() -> bool {
 }
 
 /// An experiment spec file. `figure`, `title`, `description`, `plot` and `claims` are read by
-/// `lightzero_adapter.plots` (figures and the report); they are declared here so that a
+/// `told_harness.plots` (figures and the report); they are declared here so that a
 /// misspelt key is refused.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -113,6 +113,27 @@ pub struct NStep {
 }
 
 impl Batch {
+    /// Sizes every field for `batch` slices of `horizon` (the n-step fields only `with_nstep`),
+    /// zeroed, reusing the allocations.
+    fn reset(&mut self, batch: usize, horizon: usize, obs_dim: usize, action_dim: usize, aux_dim: usize, with_nstep: bool) {
+        (self.batch, self.horizon, self.obs_dim, self.action_dim, self.aux_dim) = (batch, horizon, obs_dim, action_dim, aux_dim);
+        let (h, d) = (horizon, obs_dim);
+        let nh = if with_nstep { h * batch } else { 0 };
+        for (v, n) in [
+            (&mut self.nstep_reward, nh),
+            (&mut self.boot_obs, nh * d),
+            (&mut self.boot_discount, nh),
+            (&mut self.obs, (h + 1) * batch * d),
+            (&mut self.action, h * batch * action_dim),
+            (&mut self.reward, h * batch),
+            (&mut self.terminated, h * batch),
+            (&mut self.aux, h * batch * aux_dim),
+        ] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+    }
+
     /// The observation at slice step `t` (0..=H) of slice `b`.
     pub fn obs_at(&self, t: usize, b: usize) -> &[f32] {
         let i = (t * self.batch + b) * self.obs_dim;
@@ -517,75 +538,51 @@ impl ReplayBuffer {
         if total == 0 {
             return Err(BufferError::NoValidSlice { horizon, longest: self.longest_episode(), episodes: self.episodes.len() });
         }
-        let (d, a, w) = (self.obs_dim, self.action_dim, self.aux_dim);
-        let (h, bsz) = (horizon, batch);
-        *out = Batch {
-            batch,
-            horizon,
-            obs_dim: d,
-            action_dim: a,
-            aux_dim: w,
-            obs: std::mem::take(&mut out.obs),
-            action: std::mem::take(&mut out.action),
-            reward: std::mem::take(&mut out.reward),
-            terminated: std::mem::take(&mut out.terminated),
-            aux: std::mem::take(&mut out.aux),
-            nstep_reward: std::mem::take(&mut out.nstep_reward),
-            boot_obs: std::mem::take(&mut out.boot_obs),
-            boot_discount: std::mem::take(&mut out.boot_discount),
-        };
-        let nh = if nstep.is_some() { h * bsz } else { 0 };
-        for (v, n) in [
-            (&mut out.nstep_reward, nh),
-            (&mut out.boot_obs, nh * d),
-            (&mut out.boot_discount, nh),
-
-            (&mut out.obs, (h + 1) * bsz * d),
-            (&mut out.action, h * bsz * a),
-            (&mut out.reward, h * bsz),
-            (&mut out.terminated, h * bsz),
-            (&mut out.aux, h * bsz * w),
-        ] {
-            v.clear();
-            v.resize(n, 0.0);
-        }
-
-        let ix = self.index.as_ref().expect("built by num_slices");
-        for b in 0..bsz {
+        out.reset(batch, horizon, self.obs_dim, self.action_dim, self.aux_dim, nstep.is_some());
+        for b in 0..batch {
             let u = rng.random_range(0..total);
-            // The first episode whose cumulative count exceeds u holds start u.
-            let i = ix.cum.partition_point(|&c| c - ix.base <= u);
-            let before = if i == 0 { ix.base } else { ix.cum[i - 1] };
-            let s = (u + ix.base - before) as usize;
-            let ep = &self.episodes[i];
-            debug_assert!(s + h <= ep.len);
-            let row = (ep.obs_row - self.rows_dropped) as usize + s;
-            let tr = (ep.trans - self.trans_dropped) as usize + s;
-            for t in 0..=h {
-                let o = (t * bsz + b) * d;
-                copy_out(&self.obs, (row + t) * d, &mut out.obs[o..o + d]);
-            }
-            for t in 0..h {
-                let j = t * bsz + b;
-                copy_out(&self.action, (tr + t) * a, &mut out.action[j * a..(j + 1) * a]);
-                copy_out(&self.aux, (tr + t) * w, &mut out.aux[j * w..(j + 1) * w]);
-                out.reward[j] = self.reward[tr + t];
-                out.terminated[j] = if ep.terminated && s + t + 1 == ep.len { 1.0 } else { 0.0 };
-                if let Some(NStep { steps, discount }) = nstep {
-                    let p = s + t;
-                    let m = steps.min(ep.len - p);
-                    let (mut g, mut w) = (0.0f64, 1.0f64);
-                    for k in 0..m {
-                        g += w * self.reward[tr + t + k] as f64;
-                        w *= discount;
-                    }
-                    out.nstep_reward[j] = g as f32;
-                    out.boot_discount[j] = if ep.terminated && p + m == ep.len { 0.0 } else { w as f32 };
-                    copy_out(&self.obs, (row + t + m) * d, &mut out.boot_obs[j * d..(j + 1) * d]);
-                }
-            }
+            self.copy_slice(u, b, nstep, out);
         }
         Ok(())
+    }
+
+    /// Copies slice number `u` (of [`num_slices`](Self::num_slices), counted over the
+    /// episodes in order) into column `b` of `out`.
+    fn copy_slice(&self, u: u64, b: usize, nstep: Option<NStep>, out: &mut Batch) {
+        let (d, a, w) = (self.obs_dim, self.action_dim, self.aux_dim);
+        let (h, bsz) = (out.horizon, out.batch);
+        let ix = self.index.as_ref().expect("built by num_slices");
+        // The first episode whose cumulative count exceeds u holds start u.
+        let i = ix.cum.partition_point(|&c| c - ix.base <= u);
+        let before = if i == 0 { ix.base } else { ix.cum[i - 1] };
+        let s = (u + ix.base - before) as usize;
+        let ep = &self.episodes[i];
+        debug_assert!(s + h <= ep.len);
+        let row = (ep.obs_row - self.rows_dropped) as usize + s;
+        let tr = (ep.trans - self.trans_dropped) as usize + s;
+        for t in 0..=h {
+            let o = (t * bsz + b) * d;
+            copy_out(&self.obs, (row + t) * d, &mut out.obs[o..o + d]);
+        }
+        for t in 0..h {
+            let j = t * bsz + b;
+            copy_out(&self.action, (tr + t) * a, &mut out.action[j * a..(j + 1) * a]);
+            copy_out(&self.aux, (tr + t) * w, &mut out.aux[j * w..(j + 1) * w]);
+            out.reward[j] = self.reward[tr + t];
+            out.terminated[j] = if ep.terminated && s + t + 1 == ep.len { 1.0 } else { 0.0 };
+            if let Some(NStep { steps, discount }) = nstep {
+                let p = s + t;
+                let m = steps.min(ep.len - p);
+                let (mut g, mut w) = (0.0f64, 1.0f64);
+                for k in 0..m {
+                    g += w * self.reward[tr + t + k] as f64;
+                    w *= discount;
+                }
+                out.nstep_reward[j] = g as f32;
+                out.boot_discount[j] = if ep.terminated && p + m == ep.len { 0.0 } else { w as f32 };
+                copy_out(&self.obs, (row + t + m) * d, &mut out.boot_obs[j * d..(j + 1) * d]);
+            }
+        }
     }
 
     /// Writes the buffer to `path`, through a temporary file `path.tmp` that is synced and then

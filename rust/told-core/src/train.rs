@@ -156,6 +156,57 @@ pub fn prepare_resume(agent: &mut dyn Agent, run_dir: &Path, which: Which, ident
     Ok(state)
 }
 
+/// One training-env step (env step `step`): the agent's action, the env's step, the
+/// transition observed and the updates owed (their logged metrics written).
+fn learn_step(agent: &mut dyn Agent, env: &mut dyn Env, obs: &[f32], t0: bool, step: u64, writer: &mut RunWriter, times: &mut PhaseTimes) -> crate::Result<told_envs::Step> {
+    let action = timed(&mut times.act, || agent.act(&[obs], &[t0], false))?.pop().expect("one action per observation");
+    let out = timed(&mut times.env, || env.step(&action))?;
+    let update = timed(&mut times.update, || {
+        agent
+            .observe(&Transition { obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated })
+            .map_err(|e| e.in_env(env.id()))?;
+        agent.update(step)
+    });
+    if let Some(mut metrics) = update? {
+        if let Some(o) = metrics.as_object_mut() {
+            o.insert("step".into(), json!(step));
+        }
+        writer.train(&metrics)?;
+    }
+    Ok(out)
+}
+
+/// When an episode end is checkpointed: after every `checkpoint_every` env steps, after a new
+/// evaluation, after `checkpoint_minutes` of wall time, at the run's end, and on a stop request.
+struct CheckpointSchedule {
+    next_step: u64,
+    evals_at_last: u64,
+    last: std::time::Instant,
+}
+
+impl CheckpointSchedule {
+    fn new(opts: &TrainOptions, state: &LoopState) -> Self {
+        let next_step = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
+        CheckpointSchedule { next_step, evals_at_last: state.evals, last: std::time::Instant::now() }
+    }
+
+    fn due(&self, state: &LoopState, opts: &TrainOptions, stopping: bool) -> bool {
+        state.step >= self.next_step
+            || state.evals > self.evals_at_last
+            || (opts.checkpoint_minutes > 0.0 && self.last.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes)
+            || state.step == opts.steps
+            || stopping
+    }
+
+    fn saved(&mut self, state: &LoopState, opts: &TrainOptions) {
+        self.last = std::time::Instant::now();
+        self.evals_at_last = state.evals;
+        if opts.checkpoint_every > 0 {
+            self.next_step = (state.step / opts.checkpoint_every + 1) * opts.checkpoint_every;
+        }
+    }
+}
+
 /// Trains `agent` on `env` from `state` (default for a fresh run) to `opts.steps` env steps,
 /// evaluating on `eval_envs` (one per evaluation episode), writing rows to `writer` and
 /// checkpoints into the run folder. Returns the eval rows written by this call.
@@ -169,40 +220,23 @@ pub fn train(
     progress: &mut Progress,
 ) -> crate::Result<Vec<EvalRow>> {
     assert_eq!(eval_envs.len(), opts.eval_episodes, "one eval env per eval episode");
-    let start = std::time::Instant::now();
     let run_dir = writer.dir().to_path_buf();
-    // A resumed run's wall clock (eval.csv's wall_s) goes on from its last evaluation kept, and
-    // its progress line shows that evaluation's return until the next one.
-    let last_kept = if state.step > 0 { read_eval_csv(&run_dir.join("eval.csv")).ok().and_then(|rows| rows.last().cloned()) } else { None };
-    let wall_before = last_kept.as_ref().map_or(0.0, |r| r.wall_s);
-    if let Some(r) = &last_kept {
-        progress.last_eval = Some(r.reward);
-    }
-    let mut rows = Vec::new();
+    let mut evals = Evaluations::new(&run_dir, &state, progress);
     let mut times = PhaseTimes::default();
-    let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress, times: &mut PhaseTimes| -> crate::Result<()> {
-        let seeds: Vec<u64> = (0..opts.eval_episodes).map(|k| eval_seed(opts.seed, state.evals, k)).collect();
-        let returns = timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?;
-        let row = EvalRow::from_returns(step, opts.seed, &returns, wall_before + start.elapsed().as_secs_f64());
-        times.total = start.elapsed().as_secs_f64();
-        writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;
-        writer.eval(&row)?;
-        progress.last_eval = Some(row.reward);
-        rows.push(row);
-        state.evals += 1;
-        Ok(())
+    let mut eval_at = |agent: &mut dyn Agent, step: u64, state: &mut LoopState, writer: &mut RunWriter, progress: &mut Progress, times: &mut PhaseTimes| {
+        evals.run(agent, eval_envs, opts, step, state, writer, progress, times)
     };
 
     let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
-    let mut last_ckpt = std::time::Instant::now();
-    let save = |agent: &dyn Agent, state: &LoopState, times: &mut PhaseTimes, last: &mut std::time::Instant| -> crate::Result<()> {
+    let mut schedule = CheckpointSchedule::new(opts, &state);
+    let save = |agent: &dyn Agent, state: &LoopState, times: &mut PhaseTimes, schedule: &mut CheckpointSchedule| -> crate::Result<()> {
         timed(&mut times.checkpoint, || checkpoint::save(agent, &run_dir, state, &opts.identity))?;
-        *last = std::time::Instant::now();
+        schedule.saved(state, opts);
         Ok(())
     };
     if state.step == 0 && state.evals == 0 {
         eval_at(agent, 0, &mut state, writer, progress, &mut times)?;
-        save(agent, &state, &mut times, &mut last_ckpt)?;
+        save(agent, &state, &mut times, &mut schedule)?;
     }
     if stop_requested() {
         return Err(crate::Error::Interrupted { step: state.step });
@@ -210,29 +244,14 @@ pub fn train(
     let mut obs = timed(&mut times.env, || env.reset(Some(train_seed(opts.seed, state.episode))))?;
     let mut t0 = true;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
-    let mut next_ckpt = state.step.checked_div(opts.checkpoint_every).map_or(u64::MAX, |k| (k + 1) * opts.checkpoint_every);
-    let mut evals_at_ckpt = state.evals;
     let mut told_stop = false;
     progress.begin(state.step);
     while state.step < opts.steps {
         let step = state.step + 1;
-        let action = timed(&mut times.act, || agent.act(&[obs.as_slice()], &[t0], false))?.pop().expect("one action per observation");
-        let out = timed(&mut times.env, || env.step(&action))?;
+        let out = learn_step(agent, env, &obs, t0, step, writer, &mut times)?;
         t0 = false;
         ep_return += out.reward;
         ep_len += 1;
-        let update = timed(&mut times.update, || {
-            agent
-                .observe(&Transition { obs: &obs, action: &action, reward: out.reward, next_obs: &out.obs, terminated: out.terminated, truncated: out.truncated })
-                .map_err(|e| e.in_env(env.id()))?;
-            agent.update(step)
-        });
-        if let Some(mut metrics) = update? {
-            if let Some(o) = metrics.as_object_mut() {
-                o.insert("step".into(), json!(step));
-            }
-            writer.train(&metrics)?;
-        }
         state.step = step;
         let episode_end = out.terminated || out.truncated;
         if episode_end {
@@ -252,17 +271,8 @@ pub fn train(
             eprintln!("\nstopping: finishing this episode to checkpoint it (interrupt again to stop at once; the run then resumes from its last checkpoint)");
         }
         if episode_end {
-            let due = step >= next_ckpt
-                || state.evals > evals_at_ckpt
-                || (opts.checkpoint_minutes > 0.0 && last_ckpt.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes)
-                || step == opts.steps
-                || stopping;
-            if due {
-                save(agent, &state, &mut times, &mut last_ckpt)?;
-                evals_at_ckpt = state.evals;
-                if opts.checkpoint_every > 0 {
-                    next_ckpt = (step / opts.checkpoint_every + 1) * opts.checkpoint_every;
-                }
+            if schedule.due(&state, opts, stopping) {
+                save(agent, &state, &mut times, &mut schedule)?;
             }
             if stopping && step < opts.steps {
                 progress.finish(step);
@@ -280,5 +290,48 @@ pub fn train(
         progress.update(step, false);
     }
     progress.finish(opts.steps);
-    Ok(rows)
+    Ok(evals.rows)
+}
+
+/// The evaluations of one `train` call, and the wall clock eval.csv records (a resumed run's
+/// goes on from its last evaluation kept).
+struct Evaluations {
+    start: std::time::Instant,
+    wall_before: f64,
+    rows: Vec<EvalRow>,
+}
+
+impl Evaluations {
+    fn new(run_dir: &Path, state: &LoopState, progress: &mut Progress) -> Self {
+        // A resumed run's progress line shows its last evaluation's return until the next one.
+        let last_kept = if state.step > 0 { read_eval_csv(&run_dir.join("eval.csv")).ok().and_then(|rows| rows.last().cloned()) } else { None };
+        if let Some(r) = &last_kept {
+            progress.last_eval = Some(r.reward);
+        }
+        Evaluations { start: std::time::Instant::now(), wall_before: last_kept.as_ref().map_or(0.0, |r| r.wall_s), rows: Vec::new() }
+    }
+
+    /// Evaluation number `state.evals` at env step `step`: its episodes, its row written.
+    fn run(
+        &mut self,
+        agent: &mut dyn Agent,
+        eval_envs: &mut [Box<dyn Env>],
+        opts: &TrainOptions,
+        step: u64,
+        state: &mut LoopState,
+        writer: &mut RunWriter,
+        progress: &mut Progress,
+        times: &mut PhaseTimes,
+    ) -> crate::Result<()> {
+        let seeds: Vec<u64> = (0..opts.eval_episodes).map(|k| eval_seed(opts.seed, state.evals, k)).collect();
+        let returns = timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?;
+        let row = EvalRow::from_returns(step, opts.seed, &returns, self.wall_before + self.start.elapsed().as_secs_f64());
+        times.total = self.start.elapsed().as_secs_f64();
+        writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;
+        writer.eval(&row)?;
+        progress.last_eval = Some(row.reward);
+        self.rows.push(row);
+        state.evals += 1;
+        Ok(())
+    }
 }

@@ -79,6 +79,18 @@ pub struct MppiConfig {
 /// model call costs about the same at 64 rows as at 128 and 1.2-1.9x more per row at 256-1280.
 pub const CPU_CHUNK_ROWS: i64 = 128;
 
+/// The moments an iteration fits, and the elites and weights they came from.
+struct Fit {
+    /// `[H, E, A]`.
+    mean: Tensor,
+    /// `[H, E, A]`.
+    std: Tensor,
+    /// `[H, E, K, A]`.
+    elites: Tensor,
+    /// `[E, K]`, each row summing to 1.
+    score: Tensor,
+}
+
 /// The planner and its warm-start state (the previous call's final mean).
 #[derive(Debug)]
 pub struct Mppi {
@@ -123,79 +135,99 @@ impl Mppi {
     /// A warm start kept for a different number of roots is usable only when every root is
     /// at t0 (panics otherwise).
     pub fn plan(&mut self, model: &dyn LatentModel, z: &Tensor, t0: &[bool], eval: bool) -> Tensor {
-        let c = self.cfg.clone();
-        let (e, h, a, n, p, k) = (z.size()[0], c.horizon, c.action_dim, c.num_samples, c.num_pi_trajs, c.num_elites);
+        let c = &self.cfg;
+        let (e, h, a, n) = (z.size()[0], c.horizon, c.action_dim, c.num_samples);
         assert_eq!(z.dim(), 2, "MPPI: z must be [E, latent], got {:?}", z.size());
         assert_eq!(t0.len() as i64, e, "MPPI: one t0 flag per root");
         let opts = (z.kind(), z.device());
         tch::no_grad(|| {
-            // Policy-prior trajectories, once per call: [H, E, P, A].
-            let pi_actions = (p > 0).then(|| {
-                let mut zp = z.repeat_interleave_self_int(p, 0, None);
-                let mut steps = Vec::with_capacity(h as usize);
-                for t in 0..h {
-                    let at = model.pi_sample(&zp);
-                    if t + 1 < h {
-                        zp = model.next(&zp, &at);
-                    }
-                    steps.push(at.view([e, p, a]));
-                }
-                let pa = Tensor::stack(&steps, 0);
-                draws::note("mppi.pi_actions", &pa);
-                pa
-            });
-
+            let pi_actions = self.pi_trajectories(model, z);
             // Initial moments: [H, E, A].
-            let mut mean = self.initial_mean(e, t0, opts).permute([1, 0, 2]).contiguous();
-            let mut std = Tensor::full([h, e, a], c.max_std, opts);
-
-            let zs = z.repeat_interleave_self_int(n, 0, None); // [E*N, latent], root-major
-            let disc: Vec<f64> = (0..h).map(|t| c.discount.powi(t as i32)).collect();
-            let disc = Tensor::from_slice(&disc).to_kind(z.kind()).to_device(z.device()); // [H]
-            let disc_h = c.discount.powi(h as i32);
-
-            let mut elites = Tensor::new();
-            let mut score = Tensor::new();
-            for _ in 0..c.iterations {
-                let noise = draws::randn("mppi.noise", &[h, e, n - p, a], opts);
-                let sampled = mean.unsqueeze(2).addcmul(&std.unsqueeze(2), &noise).clamp(-1.0, 1.0);
-                let actions = match &pi_actions {
-                    Some(pa) => Tensor::cat(&[pa, &sampled], 2),
-                    None => sampled,
-                }
-                .reshape([h, e * n, a]);
-
-                let value = self.value(model, &zs, &actions, &disc, disc_h).view([e, n]).nan_to_num(0.0, None, None);
-                let (top, idx) = value.topk(k, 1, true, true); // [E, K], best first
-                draws::note("mppi.value", &value);
-                draws::note("mppi.elite_idx", &idx);
-                elites = actions.view([h, e, n, a]).gather(2, &idx.view([1, e, k, 1]).expand([h, e, k, a], false), false); // [H, E, K, A]
-                // exp(temperature (v - max v)), normalised (the shift keeps it finite for huge v).
-                score = ((&top - top.narrow(1, 0, 1)) * c.temperature).softmax(1, top.kind());
-                let w = score.view([1, e, k, 1]);
-                mean = (&w * &elites).sum_dim_intlist(2, false, elites.kind());
-                std = (&w * (&elites - mean.unsqueeze(2)).square())
-                    .sum_dim_intlist(2, false, elites.kind())
-                    .sqrt()
-                    .clamp(c.min_std, c.max_std);
-                draws::note("mppi.score", &score);
-                draws::note("mppi.mean", &mean);
-                draws::note("mppi.std", &std);
-            }
-
-            let first = if eval && c.eval_mean {
-                mean.get(0)
-            } else {
-                // An elite drawn with probability equal to its weight, by the Gumbel-max trick as
-                // TD-MPC2's `gumbel_softmax_sample` does: argmax(log w - log E), E ~ Exp(1).
-                let g = draws::exponential("mppi.gumbel", &[e, k], opts);
-                let pick = (score.log() - g.log()).argmax(1, false).view([e, 1, 1]).expand([e, 1, a], false);
-                elites.get(0).gather(1, &pick, false).squeeze_dim(1)
+            let mut fit = Fit {
+                mean: self.initial_mean(e, t0, opts).permute([1, 0, 2]).contiguous(),
+                std: Tensor::full([h, e, a], self.cfg.max_std, opts),
+                elites: Tensor::new(),
+                score: Tensor::new(),
             };
-            let action = if eval { first } else { first + std.get(0) * draws::randn("mppi.action_noise", &[e, a], opts) };
-            self.prev_mean = Some(mean.permute([1, 0, 2]).contiguous());
-            action.clamp(-1.0, 1.0)
+            let zs = z.repeat_interleave_self_int(n, 0, None); // [E*N, latent], root-major
+            let disc: Vec<f64> = (0..h).map(|t| self.cfg.discount.powi(t as i32)).collect();
+            let disc = Tensor::from_slice(&disc).to_kind(z.kind()).to_device(z.device()); // [H]
+            for _ in 0..self.cfg.iterations {
+                fit = self.iterate(model, &zs, pi_actions.as_ref(), &disc, &fit, e);
+            }
+            let action = self.choose(&fit, eval, e);
+            self.prev_mean = Some(fit.mean.permute([1, 0, 2]).contiguous());
+            action
         })
+    }
+
+    /// The policy prior's trajectories from every root, once per plan: `[H, E, P, A]`.
+    fn pi_trajectories(&self, model: &dyn LatentModel, z: &Tensor) -> Option<Tensor> {
+        let c = &self.cfg;
+        let (e, h, a, p) = (z.size()[0], c.horizon, c.action_dim, c.num_pi_trajs);
+        (p > 0).then(|| {
+            let mut zp = z.repeat_interleave_self_int(p, 0, None);
+            let mut steps = Vec::with_capacity(h as usize);
+            for t in 0..h {
+                let at = model.pi_sample(&zp);
+                if t + 1 < h {
+                    zp = model.next(&zp, &at);
+                }
+                steps.push(at.view([e, p, a]));
+            }
+            let pa = Tensor::stack(&steps, 0);
+            draws::note("mppi.pi_actions", &pa);
+            pa
+        })
+    }
+
+    /// One MPPI iteration: sample `N - P` trajectories around the moments, value them with the
+    /// policy's, keep the K elites and refit the moments to them by their weights
+    /// `softmax(temperature (v - max v))`.
+    /// `disc`: `[discount^t]_{t<H}`.
+    fn iterate(&self, model: &dyn LatentModel, zs: &Tensor, pi_actions: Option<&Tensor>, disc: &Tensor, fit: &Fit, e: i64) -> Fit {
+        let c = &self.cfg;
+        let (h, a, n, p, k) = (c.horizon, c.action_dim, c.num_samples, c.num_pi_trajs, c.num_elites);
+        let opts = (zs.kind(), zs.device());
+        let noise = draws::randn("mppi.noise", &[h, e, n - p, a], opts);
+        let sampled = fit.mean.unsqueeze(2).addcmul(&fit.std.unsqueeze(2), &noise).clamp(-1.0, 1.0);
+        let actions = match pi_actions {
+            Some(pa) => Tensor::cat(&[pa, &sampled], 2),
+            None => sampled,
+        }
+        .reshape([h, e * n, a]);
+        let value = self.value(model, zs, &actions, disc, c.discount.powi(h as i32)).view([e, n]).nan_to_num(0.0, None, None);
+        let (top, idx) = value.topk(k, 1, true, true); // [E, K], best first
+        draws::note("mppi.value", &value);
+        draws::note("mppi.elite_idx", &idx);
+        let elites = actions.view([h, e, n, a]).gather(2, &idx.view([1, e, k, 1]).expand([h, e, k, a], false), false); // [H, E, K, A]
+        // exp(temperature (v - max v)), normalised (the shift keeps it finite for huge v).
+        let score = ((&top - top.narrow(1, 0, 1)) * c.temperature).softmax(1, top.kind());
+        let w = score.view([1, e, k, 1]);
+        let mean = (&w * &elites).sum_dim_intlist(2, false, elites.kind());
+        let std = (&w * (&elites - mean.unsqueeze(2)).square()).sum_dim_intlist(2, false, elites.kind()).sqrt().clamp(c.min_std, c.max_std);
+        draws::note("mppi.score", &score);
+        draws::note("mppi.mean", &mean);
+        draws::note("mppi.std", &std);
+        Fit { mean, std, elites, score }
+    }
+
+    /// The first action of the plan `[E, A]`: an elite's, drawn by its weight (or, in eval
+    /// mode with `eval_mean`, the mean's), plus `std * noise` while collecting.
+    fn choose(&self, fit: &Fit, eval: bool, e: i64) -> Tensor {
+        let (a, k) = (self.cfg.action_dim, self.cfg.num_elites);
+        let opts = (fit.mean.kind(), fit.mean.device());
+        let first = if eval && self.cfg.eval_mean {
+            fit.mean.get(0)
+        } else {
+            // An elite drawn with probability equal to its weight, by the Gumbel-max trick as
+            // TD-MPC2's `gumbel_softmax_sample` does: argmax(log w - log E), E ~ Exp(1).
+            let g = draws::exponential("mppi.gumbel", &[e, k], opts);
+            let pick = (fit.score.log() - g.log()).argmax(1, false).view([e, 1, 1]).expand([e, 1, a], false);
+            fit.elites.get(0).gather(1, &pick, false).squeeze_dim(1)
+        };
+        let action = if eval { first } else { first + fit.std.get(0) * draws::randn("mppi.action_noise", &[e, a], opts) };
+        action.clamp(-1.0, 1.0)
     }
 
     /// Values `[E*N]` of the trajectories `actions` (`[H, E*N, A]`) from the latents `zs`

@@ -4,7 +4,8 @@
 //! - [`tree`]: the trees of all roots as flat arrays indexed by node id, and MuZero's backup.
 //! - [`select`]: pUCT and Gumbel MuZero action selection, Q normalisation, as free functions.
 //! - [`search`](mod@search): the simulation loop, its outputs, and acting by visit counts.
-//! - [`table`]: an exact table model (one-hot latents) for tests and the tree-ops benchmark.
+//! - [`table`]: an exact table model (one-hot latents): the golden tests' model, and the one
+//!   `told bench told-zero` times the tree operations on.
 //!
 //! One simulation, for every root at once: walk from the root by the selection rule until an
 //! unexpanded edge `(parent, a)`; expand it with one batched `recurrent` call (reward
@@ -43,7 +44,7 @@ pub mod tree;
 mod tests;
 
 pub use search::{SearchOutput, dirichlet_noise, sample_by_visits, search, search_frozen, select_action};
-pub use table::{TableModel, TreeOpsBench, bench_tree_ops, search_table};
+pub use table::{TableModel, search_table};
 pub use tree::Tree;
 
 pub use crate::config::QNorm;

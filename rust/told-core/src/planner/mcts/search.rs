@@ -263,7 +263,8 @@ pub fn search_frozen(
     run(ex, b_len, a_len, cfg, rng, gumbel.map(<[f64]>::to_vec))
 }
 
-/// The search loop over any [`Expander`].
+/// The search loop over any [`Expander`]: expand the roots, then `num_simulations` batched
+/// simulations, then the outputs.
 pub(super) fn run<E: Expander>(
     mut ex: E,
     b_len: usize,
@@ -273,25 +274,8 @@ pub(super) fn run<E: Expander>(
     gumbel: Option<Vec<f64>>,
 ) -> SearchOutput {
     let n_sims = cfg.num_simulations;
-    let n_len = n_sims + 1;
-    let mut tree = Tree::new(b_len, n_len, a_len, cfg.discount);
-
-    // The roots: priors (with noise), values and latents.
-    let root_rows: Vec<usize> = (0..b_len).map(|b| b * n_len).collect();
-    let (mut root_prior, value) = ex.roots(&root_rows);
-    if let (SearchKind::Puct, Some(rng)) = (&cfg.kind, rng.as_deref_mut()) {
-        let f = cfg.dirichlet_fraction;
-        if f > 0.0 {
-            for row in root_prior.chunks_mut(a_len) {
-                let noise = dirichlet_noise(rng, cfg.dirichlet_alpha, a_len);
-                row.iter_mut().zip(&noise).for_each(|(p, e)| *p = (1.0 - f) * *p + f * e);
-            }
-        }
-    }
-    for b in 0..b_len {
-        tree.expand(b, ROOT, None, 0.0, &root_prior[b * a_len..(b + 1) * a_len], value[b]);
-    }
-    tree.len = 1;
+    let mut tree = Tree::new(b_len, n_sims + 1, a_len, cfg.discount);
+    let root_prior = expand_roots(&mut ex, &mut tree, cfg, rng.as_deref_mut());
 
     // Gumbel's root noise and its sequential-halving schedule.
     let (gumbel_noise, considered) = match &cfg.kind {
@@ -312,35 +296,66 @@ pub(super) fn run<E: Expander>(
         (SearchKind::Gumbel(g), Some(noise)) => Rule::Gumbel { cfg: *g, noise, considered: &considered },
         _ => Rule::Puct,
     };
-
     let mut stats = vec![MinMaxStats::default(); b_len];
-    let mut parents = vec![0usize; b_len];
-    let mut actions = vec![0usize; b_len];
-    let mut parent_rows = vec![0usize; b_len];
-    let mut child_rows = vec![0usize; b_len];
+    let mut rows = Rows { edges: vec![(0, 0); b_len], parents: vec![0; b_len], actions: vec![0; b_len], children: vec![0; b_len] };
     for sim in 0..n_sims {
-        let new = sim + 1;
-        for b in 0..b_len {
-            let (p, a) = simulate(&tree, b, cfg, &rule, &stats[b]);
-            parents[b] = p;
-            actions[b] = a;
-            parent_rows[b] = b * n_len + p;
-            child_rows[b] = b * n_len + new;
-        }
-        let e = ex.expand(&parent_rows, &actions, &child_rows);
-        for b in 0..b_len {
-            tree.expand(b, new, Some((parents[b], actions[b])), e.reward[b], &e.prior[b * a_len..(b + 1) * a_len], e.value[b]);
-            if let Some(c) = &e.continuation {
-                let i = tree.idx(b, new);
-                tree.edge_discount[i] = cfg.discount * c[b].clamp(0.0, 1.0);
-            }
-            let st = &mut stats[b];
-            tree.backup(b, new, |q| st.update(q));
-        }
-        tree.len = new + 1;
+        simulate_all(&mut ex, &mut tree, cfg, &rule, &mut stats, &mut rows, sim + 1);
     }
-
     finish(tree, &cfg.kind, root_prior, gumbel_noise, ex.into_latents())
+}
+
+/// Expands every root with its prior (Dirichlet noise mixed in for pUCT when collecting) and
+/// value; returns the priors `[B, A]`.
+fn expand_roots<E: Expander>(ex: &mut E, tree: &mut Tree, cfg: &SearchConfig, rng: Option<&mut (dyn RngCore + '_)>) -> Vec<f64> {
+    let (b_len, a_len, n_len) = (tree.num_roots, tree.num_actions, tree.num_nodes);
+    let root_rows: Vec<usize> = (0..b_len).map(|b| b * n_len).collect();
+    let (mut root_prior, value) = ex.roots(&root_rows);
+    if let (SearchKind::Puct, Some(rng)) = (&cfg.kind, rng) {
+        let f = cfg.dirichlet_fraction;
+        if f > 0.0 {
+            for row in root_prior.chunks_mut(a_len) {
+                let noise = dirichlet_noise(rng, cfg.dirichlet_alpha, a_len);
+                row.iter_mut().zip(&noise).for_each(|(p, e)| *p = (1.0 - f) * *p + f * e);
+            }
+        }
+    }
+    for b in 0..b_len {
+        tree.expand(b, ROOT, None, 0.0, &root_prior[b * a_len..(b + 1) * a_len], value[b]);
+    }
+    tree.len = 1;
+    root_prior
+}
+
+/// The edges one simulation expands, one per root, and their latents' rows (reused).
+struct Rows {
+    edges: Vec<(usize, usize)>,
+    parents: Vec<usize>,
+    actions: Vec<usize>,
+    children: Vec<usize>,
+}
+
+/// One simulation for every root: walk each tree to an unexpanded edge, expand all B leaves
+/// as node `new` with one batched model call, and back their values up.
+fn simulate_all<E: Expander>(ex: &mut E, tree: &mut Tree, cfg: &SearchConfig, rule: &Rule<'_>, stats: &mut [MinMaxStats], rows: &mut Rows, new: usize) {
+    let (b_len, a_len, n_len) = (tree.num_roots, tree.num_actions, tree.num_nodes);
+    for b in 0..b_len {
+        let (p, a) = simulate(tree, b, cfg, rule, &stats[b]);
+        rows.edges[b] = (p, a);
+        rows.parents[b] = b * n_len + p;
+        rows.actions[b] = a;
+        rows.children[b] = b * n_len + new;
+    }
+    let e = ex.expand(&rows.parents, &rows.actions, &rows.children);
+    for b in 0..b_len {
+        tree.expand(b, new, Some(rows.edges[b]), e.reward[b], &e.prior[b * a_len..(b + 1) * a_len], e.value[b]);
+        if let Some(c) = &e.continuation {
+            let i = tree.idx(b, new);
+            tree.edge_discount[i] = cfg.discount * c[b].clamp(0.0, 1.0);
+        }
+        let st = &mut stats[b];
+        tree.backup(b, new, |q| st.update(q));
+    }
+    tree.len = new + 1;
 }
 
 /// The outputs of a finished tree.

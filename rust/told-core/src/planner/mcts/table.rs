@@ -1,7 +1,7 @@
 //! A tabular [`DiscreteLatentModel`]: `S` states, latent = one-hot of the state, transitions,
 //! rewards, priors and values read from tables. Exact (no learned part), so a search over it
 //! can be compared number for number with mctx given the same tables; it counts its calls.
-//! Also the tree-operations benchmark, which runs over it.
+//! `told bench told-zero` times the tree operations over it.
 
 use std::cell::Cell;
 use std::time::{Duration, Instant};
@@ -11,8 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use tch::{Kind, Tensor};
 
-use super::search::{Expander, Expansion, SearchOutput, run, search};
-use super::{SearchConfig, SearchKind};
+use super::SearchConfig;
+use super::search::{Expander, Expansion, SearchOutput, run};
 use crate::planner::DiscreteLatentModel;
 
 /// The tables (row-major) and their tensors, in `kind` (kept on the CPU, moved to the
@@ -230,66 +230,3 @@ pub fn search_table(
     run(ex, states.len(), model.num_actions, cfg, rng, gumbel.map(<[f64]>::to_vec))
 }
 
-/// Throughput of one configuration of [`bench_tree_ops`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct TreeOpsBench {
-    pub num_roots: usize,
-    pub num_simulations: usize,
-    pub num_actions: usize,
-    pub searches: usize,
-    /// Wall time of all searches.
-    pub total: Duration,
-    /// Of which inside the table model's calls.
-    pub model: Duration,
-    /// Root-simulations (one per root per simulation) per second, model included.
-    pub sims_per_sec: f64,
-    /// Root-simulations per second of everything but the model calls: selection, backup,
-    /// latent gathers and writes, copies to the CPU.
-    pub tree_sims_per_sec: f64,
-    /// Root-simulations per second of the same searches without tensors
-    /// ([`search_table`]): selection, expansion and backup, and reading the tables.
-    pub tree_only_sims_per_sec: f64,
-}
-
-/// Times `searches` pUCT searches (after one warm-up) of `num_roots` roots with
-/// `num_simulations` simulations over a random 64-state table model with `num_actions`
-/// actions, on the CPU, and separates the time inside the model from the rest.
-pub fn bench_tree_ops(
-    num_roots: usize,
-    num_simulations: usize,
-    num_actions: usize,
-    searches: usize,
-    kind: SearchKind,
-) -> TreeOpsBench {
-    let model = TableModel::random(64, num_actions, 0);
-    let roots: Vec<i64> = (0..num_roots as i64).map(|i| i % 64).collect();
-    let z = model.latents(&roots);
-    let cfg = SearchConfig { num_simulations, kind, ..SearchConfig::MUZERO };
-    let _ = search(&model, &z, &cfg, None, None);
-    let m0 = model.model_time();
-    let t0 = Instant::now();
-    for _ in 0..searches {
-        let _ = search(&model, &z, &cfg, None, None);
-    }
-    let total = t0.elapsed();
-    let model_dt = model.model_time() - m0;
-    let sims = (searches * num_roots * num_simulations) as f64;
-    let states: Vec<usize> = roots.iter().map(|&s| s as usize).collect();
-    let _ = search_table(&model, &states, &cfg, None, None);
-    let t1 = Instant::now();
-    for _ in 0..searches {
-        let _ = search_table(&model, &states, &cfg, None, None);
-    }
-    let tree_only = sims / t1.elapsed().as_secs_f64();
-    TreeOpsBench {
-        num_roots,
-        num_simulations,
-        num_actions,
-        searches,
-        total,
-        model: model_dt,
-        sims_per_sec: sims / total.as_secs_f64(),
-        tree_sims_per_sec: sims / (total.saturating_sub(model_dt)).as_secs_f64().max(1e-12),
-        tree_only_sims_per_sec: tree_only,
-    }
-}

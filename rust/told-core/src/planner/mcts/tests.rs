@@ -301,22 +301,6 @@ fn gumbel_select_action_returns_the_gumbel_action() {
 }
 
 #[test]
-#[ignore = "benchmark: prints tree-ops throughput; run with --ignored --nocapture"]
-fn bench_tree_ops_prints_throughput() {
-    for kind in [SearchKind::Puct, SearchKind::Gumbel(GumbelConfig::MCTX)] {
-        let r = bench_tree_ops(8, 50, 2, 200, kind);
-        println!(
-            "{kind:?}: 8 roots x 50 sims x 2 actions: {:.0} root-sims/s overall, {:.0} root-sims/s tree ops alone \
-             ({:.1} ms/search, of which model {:.1} ms)",
-            r.sims_per_sec,
-            r.tree_sims_per_sec,
-            r.total.as_secs_f64() * 1e3 / r.searches as f64,
-            r.model.as_secs_f64() * 1e3 / r.searches as f64
-        );
-    }
-}
-
-#[test]
 fn the_tensor_free_table_search_is_the_same_search() {
     // Random tables with continuations, several roots, both searches, with and without noise.
     let cont: Vec<f64> = (0..12).map(|s| if s % 5 == 0 { 0.0 } else { 1.0 - 0.02 * s as f64 }).collect();

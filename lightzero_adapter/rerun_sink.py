@@ -1,1 +1,0 @@
-../told_harness/rerun_sink.py

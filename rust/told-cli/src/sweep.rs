@@ -249,6 +249,24 @@ pub fn task_dir(task: &str) -> String {
 
 /// Every job of `spec` under `profile`, in a stable order.
 pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
+    Ok(named_jobs(spec, profile)?.into_iter().filter(|(_, n)| !n.skipped).map(|(j, _)| j).collect())
+}
+
+/// Where a job sits in its spec: the names `told sweep --status` reports and the plots use.
+#[derive(Clone, Debug)]
+pub struct Naming {
+    /// The variant folder under the spec's `out`.
+    pub variant: String,
+    /// The setting's name (`default` for a spec without settings).
+    pub setting: String,
+    /// The variant's name in plots: the setting's `label`, else the algo or the setting's name.
+    pub variant_label: String,
+    /// The setting has `quick = false` and the profile is quick: listed, not run.
+    pub skipped: bool,
+}
+
+/// Every job of `spec` under `profile` with its [`Naming`], the skipped settings' included.
+pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Naming)>> {
     let p = match (profile, &spec.quick) {
         (Profile::Quick, Some(q)) => spec.run.over(q),
         _ => spec.run.clone(),
@@ -287,13 +305,23 @@ pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
                 if !names.insert(variant.clone()) {
                     bail!("spec {}: two settings make the variant folder '{variant}'", spec.name);
                 }
-                if profile == Profile::Quick && !s.quick {
-                    continue;
-                }
+                let skipped = profile == Profile::Quick && !s.quick;
+                let variant_label = match s.label.as_deref().filter(|l| !l.is_empty()) {
+                    _ if s.name == "default" && algos.len() == 1 => algo.clone(),
+                    Some(l) => l.to_string(),
+                    None if algos.len() > 1 && settings.len() == 1 => algo.clone(),
+                    None => s.name.clone(),
+                };
+                let naming = Naming { variant: variant.clone(), setting: s.name.clone(), variant_label, skipped };
                 let mut set = p.set.clone().unwrap_or_default();
                 set.extend(s.set.iter().cloned());
-                if profile == Profile::Quick {
+                if profile == Profile::Quick && !skipped {
                     set.extend(s.quick_set.iter().cloned());
+                }
+                if skipped {
+                    // Listed with the profile's own settings only: a full-profile setting's overrides
+                    // need not hold on the quick profile's runs.
+                    set = p.set.clone().unwrap_or_default();
                 }
                 for &seed in &seeds {
                     let job = Job {
@@ -309,8 +337,10 @@ pub fn jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Job>> {
                         action_repeat: p.action_repeat,
                         dir: out.join(&variant).join(format!("seed_{seed}")),
                     };
-                    job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
-                    out_jobs.push(job);
+                    if !skipped {
+                        job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
+                    }
+                    out_jobs.push((job, naming.clone()));
                 }
             }
         }
@@ -570,46 +600,19 @@ pub fn status_cmd(specs: &[PathBuf], profile: Profile) -> anyhow::Result<()> {
 
 /// The `told sweep --status` lines of one spec (see [`status_cmd`]).
 fn status_lines(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Value>> {
-    let runs: std::collections::BTreeSet<PathBuf> = jobs(spec, profile)?.into_iter().map(|j| j.dir).collect();
-    // The same spec with every setting run under either profile (one that `quick = false` keeps
-    // out loses its overrides: it is listed, not run): [`jobs`] then makes, for each algo and
-    // task, one variant a setting, in the settings' order, its seeds one after another.
-    let mut every = spec.clone();
-    for s in every.settings.iter_mut().filter(|s| !s.quick) {
-        s.quick = true;
-        s.set.clear();
-        s.quick_set.clear();
-    }
-    let all = jobs(&every, profile)?;
-    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true }];
-    let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
-    let algos = all.iter().map(|j| j.algo.as_str()).collect::<std::collections::BTreeSet<_>>().len();
-    let mut variants: Vec<&Path> = Vec::new();
     let mut lines = Vec::new();
-    for job in &all {
-        let vdir = job.dir.parent().with_context(|| format!("{}: a run folder outside a variant folder", job.dir.display()))?;
-        let i = variants.iter().position(|v| *v == vdir).unwrap_or_else(|| {
-            variants.push(vdir);
-            variants.len() - 1
-        });
-        let s = &settings[i % settings.len()];
-        let label = match s.label.as_deref().filter(|l| !l.is_empty()) {
-            _ if s.name == "default" && algos == 1 => job.algo.clone(),
-            Some(l) => l.to_string(),
-            None if algos > 1 && settings.len() == 1 => job.algo.clone(),
-            None => s.name.clone(),
-        };
-        let mut line = if runs.contains(&job.dir) {
-            status_of(job)
-        } else {
-            let why = format!("not run under --profile {}: its setting '{}' has quick = false", profile.name(), s.name);
+    for (job, n) in named_jobs(spec, profile)? {
+        let mut line = if n.skipped {
+            let why = format!("not run under --profile {}: its setting '{}' has quick = false", profile.name(), n.setting);
             json!({"label": job.label, "dir": job.dir, "state": "skipped", "why": why})
+        } else {
+            status_of(&job)
         };
         let obj = line.as_object_mut().expect("a status line is a JSON object");
         obj.insert("spec".into(), json!(spec.name));
-        obj.insert("variant".into(), json!(vdir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default()));
-        obj.insert("setting".into(), json!(s.name));
-        obj.insert("variant_label".into(), json!(label));
+        obj.insert("variant".into(), json!(n.variant));
+        obj.insert("setting".into(), json!(n.setting));
+        obj.insert("variant_label".into(), json!(n.variant_label));
         obj.insert("seed".into(), json!(job.seed));
         lines.push(line);
     }

@@ -87,7 +87,7 @@ const EVAL_ROOTS: usize = 10;
 /// alone; MPPI also for one evaluation step of [`EVAL_ROOTS`] episodes) for model sizes 1
 /// and 5 and the CPU preset, on Pendulum-sized inputs, with the machine's 512-wide fp32
 /// matmul rate measured in the same run.
-pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, out: &Path) -> anyhow::Result<()> {
+pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, set: &[String], out: &Path) -> anyhow::Result<()> {
     use told_core::agent::{Agent, TdMpc2, Transition};
     use told_core::config::{Config, Resolved, Task};
     tch::set_num_threads(1);
@@ -96,7 +96,9 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
     tch::set_num_threads(threads.max(1));
     let mut rows = Vec::new();
     for preset in presets {
-        let cfg = Config::for_run(preset, &["seed_steps=0", "mpc=true"], None)?;
+        let mut overrides = vec!["seed_steps=0".to_string(), "mpc=true".to_string()];
+        overrides.extend(set.iter().cloned());
+        let cfg = Config::for_run(preset, &overrides, None)?;
         let (obs_dim, action_dim) = (3usize, 1usize);
         let task = Task { obs_dim, action_dim, discrete: false, episode_length: 200 };
         let mut agent = TdMpc2::new(Resolved::new(cfg.clone(), task)?, 0, tch::Device::Cpu)?;
@@ -109,13 +111,16 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
             agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &next, terminated: false, truncated: t % 200 == 199 })?;
             obs = next;
         }
-        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<f64> {
+        // Seconds and matmul FLOPs per call, over `n` calls after one warm-up (NaN for n = 0).
+        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<Timed> {
+            if n == 0 {
+                return Ok(Timed { s: f64::NAN, flops: f64::NAN });
+            }
             f()?; // warm-up
             let t0 = Instant::now();
-            for _ in 0..n {
-                f()?;
-            }
-            Ok(t0.elapsed().as_secs_f64() / n as f64)
+            let (out, flops) = told_core::flops::counted(|| (0..n).try_for_each(|_| f()));
+            out?;
+            Ok(Timed { s: t0.elapsed().as_secs_f64() / n as f64, flops: flops as f64 / n as f64 })
         };
         let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates)?;
         let o = obs.clone();
@@ -126,31 +131,50 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
         let pol = time(&mut || { let _ = agent.prior(&[&o], false); Ok(()) }, actions * 10)?;
         eprintln!(
             "preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms ({EVAL_ROOTS} roots: {:>7.1} ms)  policy action {:>6.2} ms",
-            agent.learner().model().num_params(), upd * 1e3, 1.0 / upd, mppi * 1e3, mppi_eval * 1e3, pol * 1e3
+            agent.learner().model().num_params(), upd.s * 1e3, 1.0 / upd.s, mppi.s * 1e3, mppi_eval.s * 1e3, pol.s * 1e3
+        );
+        eprintln!(
+            "              matmul work  update {:>6.3} GFLOP ({:>4.0}% of the matmul rate)  MPPI action {:>6.3} GFLOP ({:>4.0}%; {EVAL_ROOTS} roots {:>4.0}%)",
+            upd.flops / 1e9, 100.0 * upd.fraction(gflops), mppi.flops / 1e9, 100.0 * mppi.fraction(gflops), 100.0 * mppi_eval.fraction(gflops)
         );
         // Each figure also in units of one 512x512x512 fp32 matmul at the rate measured above,
-        // which compares across machines (the official code's figures were taken at ~50 GFLOP/s).
+        // which compares across machines.
         let unit_ms = 2.0 * 512f64.powi(3) / (gflops * 1e9) * 1e3;
         rows.push(json!({
             "preset": preset, "model_size": cfg.model_size, "num_params": agent.learner().model().num_params(),
-            "update_ms": upd * 1e3, "updates_per_s": 1.0 / upd, "mppi_action_ms": mppi * 1e3, "policy_action_ms": pol * 1e3,
-            "mppi_eval_step_ms": mppi_eval * 1e3, "eval_roots": EVAL_ROOTS,
-            "update_in_matmul_units": upd * 1e3 / unit_ms, "mppi_action_in_matmul_units": mppi * 1e3 / unit_ms,
-            "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size,
+            "update_ms": upd.s * 1e3, "updates_per_s": 1.0 / upd.s, "mppi_action_ms": mppi.s * 1e3, "policy_action_ms": pol.s * 1e3,
+            "mppi_eval_step_ms": mppi_eval.s * 1e3, "eval_roots": EVAL_ROOTS,
+            "update_in_matmul_units": upd.s * 1e3 / unit_ms, "mppi_action_in_matmul_units": mppi.s * 1e3 / unit_ms,
+            "update_gflop": upd.flops / 1e9, "mppi_action_gflop": mppi.flops / 1e9, "mppi_eval_step_gflop": mppi_eval.flops / 1e9, "policy_action_gflop": pol.flops / 1e9,
+            "update_fraction_of_matmul_rate": upd.fraction(gflops), "mppi_action_fraction_of_matmul_rate": mppi.fraction(gflops),
+            "mppi_eval_step_fraction_of_matmul_rate": mppi_eval.fraction(gflops), "policy_action_fraction_of_matmul_rate": pol.fraction(gflops),
+            "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size, "td_steps": cfg.td_steps,
         }));
     }
     let report = json!({
-        "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU",
+        "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU", "overrides": set,
         "threads": threads, "omp_wait_policy": std::env::var("OMP_WAIT_POLICY").ok(),
         "matmul_512_gflops": gflops, "updates_timed": updates, "actions_timed": actions,
-        "official_pytorch_single_thread": {
-            "note": "nicklashansen/tdmpc2 measured on this machine type, one thread (the figures of the project's targets); ~50 GFLOP/s matmul, so one unit = 5.37 ms",
-            "size_1": {"update_ms": 230, "mppi_action_ms": 330, "update_in_matmul_units": 42.8, "mppi_action_in_matmul_units": 61.4},
-            "size_5": {"update_ms": 840, "mppi_action_ms": 860, "update_in_matmul_units": 156.4, "mppi_action_in_matmul_units": 160.1},
-        },
+        "flops": FLOPS_NOTE,
         "results": rows,
     });
     write_report(out, report)
+}
+
+/// How the benches count floating-point operations (see `told_core::flops`).
+const FLOPS_NOTE: &str = "matmul FLOPs only, counted as the layers run: 2 x rows x in x out per layer and ensemble member forward, and the same again for each gradient autograd computes in backward (the weight's, when it requires one; the input's, when it requires one); LayerNorm, Mish, SimNorm, softmax, two-hot decoding and the optimiser are not counted. A fraction of the matmul rate is (counted FLOPs / time) / the 512x512x512 fp32 matmul rate measured in the same run on one thread";
+
+/// Seconds and counted matmul FLOPs of one call.
+struct Timed {
+    s: f64,
+    flops: f64,
+}
+
+impl Timed {
+    /// The achieved rate as a fraction of `gflops`.
+    fn fraction(&self, gflops: f64) -> f64 {
+        self.flops / self.s / (gflops * 1e9)
+    }
 }
 
 /// GFLOP/s of a 512x512 by 512x512 fp32 matmul on the current libtorch thread setting.
@@ -172,7 +196,7 @@ pub fn matmul_gflops() -> f64 {
 /// taken out), and with a latent-128 MLP world model on one thread, frozen into plain Rust
 /// (what TOLD-ZERO searches with on the CPU) and in libtorch. Root-simulations per second
 /// (one per root per simulation).
-pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, out: &Path) -> anyhow::Result<()> {
+pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, with_agent: bool, with_mctx: bool, out: &Path) -> anyhow::Result<()> {
     use told_core::config::{Config, Resolved, Task};
     use told_core::world_model::WorldModel;
     tch::set_num_threads(1);
@@ -198,10 +222,13 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
         let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
         let t0 = Instant::now();
-        for _ in 0..searches {
-            let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
-        }
-        let with_frozen = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
+        let ((), frozen_flops) = told_core::flops::counted(|| {
+            for _ in 0..searches {
+                let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
+            }
+        });
+        let frozen_s = t0.elapsed().as_secs_f64();
+        let with_frozen = (roots * simulations * searches) as f64 / frozen_s;
         eprintln!(
             "{name:<6} {roots} roots x {simulations} sims, {actions} actions: tree ops alone {:>9.0} sims/s ({:>7.0} with tensor latents); with the latent-128 MLP model {:>6.0} sims/s frozen, {:>6.0} libtorch",
             tree.tree_only_sims_per_sec, tree.tree_sims_per_sec, with_frozen, with_model
@@ -212,16 +239,175 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
             "tensor_latents_tree_ops_sims_per_s": tree.tree_sims_per_sec,
             "table_model_sims_per_s": tree.sims_per_sec,
             "frozen_mlp_model_sims_per_s": with_frozen,
+            "frozen_mlp_model_flops_per_sim": frozen_flops as f64 / (roots * simulations * searches) as f64,
+            "frozen_mlp_model_gflops": frozen_flops as f64 / frozen_s / 1e9,
             "libtorch_mlp_model_sims_per_s": with_model,
         }));
     }
+    let gflops = matmul_gflops();
+    eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
+    for row in &mut rows {
+        row["frozen_mlp_model_fraction_of_matmul_rate"] = json!(row["frozen_mlp_model_gflops"].as_f64().unwrap_or(f64::NAN) / gflops);
+    }
+    let agent = if with_agent { told_zero_agent(actions, searches.clamp(5, 50), gflops)? } else { Value::Null };
+    let mctx = if with_mctx { mctx_side_by_side(roots, simulations, actions, searches, None)? } else { Value::Null };
     let report = json!({
         "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",
         "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
-        "lightzero_reference": {"tree_ops_sims_per_s": 780000, "with_latent128_mlp_torch_sims_per_s": 15000, "note": "LightZero's compiled C++ tree, measured on this machine (the figures of the project's targets)"},
+        "matmul_512_gflops": gflops, "flops": FLOPS_NOTE,
         "results": rows,
+        "zero_preset_agent": agent,
+        "mctx_same_model": mctx,
     });
     write_report(out, report)
+}
+
+/// mctx's search timer (`scripts/mctx_bench.py`), carried by the binary.
+const MCTX_BENCH: &str = include_str!("../../../scripts/mctx_bench.py");
+
+/// One network of the frozen model as the mctx timer reads it: per layer the weight `[in, out]`
+/// (member `member` of an ensemble), the bias, LayerNorm's scale and shift, the activation.
+fn export_mlp(mlp: &told_core::layers::Mlp, member: Option<i64>) -> anyhow::Result<Value> {
+    use told_core::layers::Act;
+    let flat = |t: &tch::Tensor| -> anyhow::Result<Vec<f32>> {
+        let t = match member {
+            Some(e) => t.get(e),
+            None => t.shallow_clone(),
+        };
+        Ok(Vec::<f32>::try_from(t.detach().contiguous().view([-1]))?)
+    };
+    let mut params = mlp.params().iter();
+    let mut next = || params.next().context("a layer's parameter");
+    let mut layers = Vec::new();
+    for (inp, out, normed, act) in mlp.layer_shapes() {
+        let (w, b) = (flat(next()?)?, flat(next()?)?);
+        let (g, beta) = if normed { (Some(flat(next()?)?), Some(flat(next()?)?)) } else { (None, None) };
+        let act = match act {
+            Act::Mish => "mish",
+            Act::SimNorm(_) => "simnorm",
+            Act::Identity => "identity",
+        };
+        layers.push(json!({"inp": inp, "out": out, "w": w, "b": b, "ln_g": g, "ln_b": beta, "act": act}));
+    }
+    Ok(Value::Array(layers))
+}
+
+/// Our frozen-model searches and mctx's (`muzero_policy`, `gumbel_muzero_policy`, jit-compiled
+/// by JAX on one CPU thread) over the same model: the latent-128 model of the other rows, its
+/// weights (all perturbed by N(0, 0.02), so that rewards and values are not the initial zeros)
+/// exported to a JAX copy that does the same arithmetic per simulation. Ours is timed before
+/// and after mctx; the JAX copy's root priors and values are checked against ours.
+fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches: usize, python: Option<PathBuf>) -> anyhow::Result<Value> {
+    use told_core::config::{Config, Resolved, Task};
+    use told_core::planner::mcts::SearchKind;
+    use told_core::world_model::WorldModel;
+    let set = [format!("simulations={simulations}"), "search=gumbel".into(), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
+    let cfg = Config::for_run("zero", &set, None)?;
+    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
+    let gumbel_cfg = Resolved::new(cfg.clone(), task)?.search();
+    let SearchKind::Gumbel(g) = gumbel_cfg.kind else { bail!("the zero preset searches with Gumbel") };
+    let puct_cfg = mcts::SearchConfig { kind: SearchKind::Puct, ..gumbel_cfg };
+    tch::manual_seed(0);
+    let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
+    tch::no_grad(|| {
+        for mut p in model.vs.trainable_variables() {
+            let _ = p.g_add_(&(p.randn_like() * 0.02));
+        }
+    });
+    if model.num_q() != 2 {
+        bail!("the mctx copy averages two Q heads; this model has {}", model.num_q());
+    }
+    let frozen = told_core::inference::FrozenModel::new(&model);
+    let obs = tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu));
+    let z = tch::no_grad(|| model.encode(&obs));
+    let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
+    let (prior, value) = frozen.prior_and_value(&zf);
+    let ours = |cfg: &mcts::SearchConfig| {
+        let _ = mcts::search_frozen(&frozen, &zf, cfg, None, None);
+        let t0 = Instant::now();
+        for _ in 0..searches {
+            let _ = mcts::search_frozen(&frozen, &zf, cfg, None, None);
+        }
+        (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64()
+    };
+    let before = (ours(&puct_cfg), ours(&gumbel_cfg));
+    let mut nets = serde_json::Map::new();
+    for (name, mlp) in [("dynamics", &model.dynamics), ("reward", &model.reward), ("pi", &model.pi)] {
+        nets.insert(name.into(), export_mlp(mlp, None)?);
+    }
+    nets.insert("qs".into(), json!([export_mlp(&model.qs, Some(0))?, export_mlp(&model.qs, Some(1))?]));
+    nets.insert("termination".into(), match &model.termination { Some(t) => export_mlp(t, None)?, None => Value::Null });
+    let req = json!({
+        "latent_dim": cfg.latent_dim, "num_actions": actions, "simnorm_dim": cfg.simnorm_dim,
+        "bins": {"num_bins": cfg.num_bins, "vmin": cfg.vmin, "vmax": cfg.vmax}, "nets": nets,
+        "roots_z": zf, "roots_prior": prior, "roots_value": value,
+        "num_simulations": simulations, "searches": searches, "discount": gumbel_cfg.discount, "c1": puct_cfg.c1, "c2": puct_cfg.c2,
+        "gumbel": {"max_considered": g.max_considered, "gumbel_scale": g.gumbel_scale, "value_scale": g.value_scale, "maxvisit_init": g.maxvisit_init},
+    });
+    let script = std::env::temp_dir().join(format!("told-mctx-bench-{}.py", std::process::id()));
+    std::fs::write(&script, MCTX_BENCH)?;
+    let py = python.unwrap_or_else(told_envs::pyscript::project_python);
+    eprintln!("mctx (timing with {}) ...", py.display());
+    let answer = told_envs::pyscript::run_json(&py, &[], &script, &req, "mctx timer", "run scripts/bootstrap.sh (it installs jax and mctx), then eval \"$(scripts/bootstrap.sh --env)\"");
+    let _ = std::fs::remove_file(&script);
+    let answer = answer.map_err(anyhow::Error::msg)?;
+    let after = (ours(&puct_cfg), ours(&gumbel_cfg));
+    let rate = |k: &str| answer[k]["sims_per_s"].as_f64().unwrap_or(f64::NAN);
+    eprintln!(
+        "same model, {roots} roots x {simulations} sims: pUCT ours {:.0}-{:.0} sims/s, mctx muzero_policy {:.0}; Gumbel ours {:.0}-{:.0}, mctx gumbel_muzero_policy {:.0} (JAX copy's root prior/value off by {:.1e}/{:.1e})",
+        before.0.min(after.0), before.0.max(after.0), rate("muzero"), before.1.min(after.1), before.1.max(after.1), rate("gumbel"),
+        answer["check"]["prior_max_abs_diff"].as_f64().unwrap_or(f64::NAN), answer["check"]["value_max_abs_diff"].as_f64().unwrap_or(f64::NAN)
+    );
+    Ok(json!({
+        "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
+        "model": "the zero preset's networks at enc, mlp and latent 128 (2 Q heads), weights perturbed by N(0, 0.02)",
+        "ours_frozen_sims_per_s": {"puct": [before.0, after.0], "gumbel": [before.1, after.1]},
+        "ours_note": "timed before and after mctx, no root noise (pUCT) and no Gumbel noise (no RNG given)",
+        "mctx": answer,
+        "puct_ratio_ours_over_mctx": before.0.min(after.0) / rate("muzero"),
+        "gumbel_ratio_ours_over_mctx": before.1.min(after.1) / rate("gumbel"),
+    }))
+}
+
+/// The TOLD-ZERO agent at the zero preset on CartPole-sized inputs (4 observations,
+/// `actions` actions): one update, one search step while collecting (1 root) and one
+/// evaluation step (10 roots), `n` of each timed after a warm-up, with their matmul work.
+fn told_zero_agent(actions: usize, n: usize, gflops: f64) -> anyhow::Result<Value> {
+    use told_core::agent::{Agent, ToldZero, Transition};
+    use told_core::config::{Config, Resolved, Task};
+    let cfg = Config::for_run("zero", &[] as &[&str], None)?;
+    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
+    let mut agent = ToldZero::new(Resolved::new(cfg.clone(), task)?, 0, tch::Device::Cpu)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut obs: Vec<f32> = vec![0.0; 4];
+    for t in 0..(cfg.batch_size as usize * 2).max(600) {
+        let next: Vec<f32> = (0..4).map(|_| rand::Rng::random::<f32>(&mut rng) - 0.5).collect();
+        let a = agent.act(&[&obs], &[t == 0], false)?.remove(0);
+        agent.observe(&Transition { obs: &obs, action: &a, reward: 1.0, next_obs: &next, terminated: t % 100 == 99, truncated: false })?;
+        obs = next;
+    }
+    let mut time = |f: &mut dyn FnMut(&mut ToldZero) -> anyhow::Result<()>| -> anyhow::Result<Timed> {
+        f(&mut agent)?;
+        let t0 = Instant::now();
+        let (out, flops) = told_core::flops::counted(|| (0..n).try_for_each(|_| f(&mut agent)));
+        out?;
+        Ok(Timed { s: t0.elapsed().as_secs_f64() / n as f64, flops: flops as f64 / n as f64 })
+    };
+    let update = time(&mut |a| a.update_once().map(|_| ()).map_err(Into::into))?;
+    let o = obs.clone();
+    let act = time(&mut |a| a.act(&[&o], &[false], false).map(|_| ()).map_err(Into::into))?;
+    let roots: Vec<&[f32]> = vec![o.as_slice(); EVAL_ROOTS];
+    let eval = time(&mut |a| a.act(&roots, &[false; EVAL_ROOTS], true).map(|_| ()).map_err(Into::into))?;
+    eprintln!(
+        "TOLD-ZERO, zero preset ({} simulations, batch {}): update {:>7.1} ms ({:.0}% of the matmul rate)  search step {:>6.2} ms ({:.0}%)  {EVAL_ROOTS}-root evaluation step {:>6.2} ms ({:.0}%)",
+        cfg.simulations, cfg.batch_size, update.s * 1e3, 100.0 * update.fraction(gflops), act.s * 1e3, 100.0 * act.fraction(gflops), eval.s * 1e3, 100.0 * eval.fraction(gflops)
+    );
+    let row = |t: &Timed| json!({"ms": t.s * 1e3, "gflop": t.flops / 1e9, "fraction_of_matmul_rate": t.fraction(gflops)});
+    Ok(json!({
+        "preset": "zero", "simulations": cfg.simulations, "batch_size": cfg.batch_size, "td_steps": cfg.td_steps, "timed": n,
+        "num_params": agent.learner().model().num_params(),
+        "update": row(&update), "search_step": row(&act), "eval_step": row(&eval), "eval_roots": EVAL_ROOTS,
+    }))
 }
 
 /// Writes a benchmark report (with the machine, git revision and time added) atomically.

@@ -216,7 +216,9 @@ enum BenchWhat {
         #[arg(long)]
         python: Option<PathBuf>,
     },
-    /// TD-MPC2: updates per second and ms per action (MPPI, policy), per preset.
+    /// TD-MPC2: updates per second and ms per action (MPPI, policy), per preset, with the
+    /// matmul work of each and its rate as a fraction of the machine's matmul rate.
+    /// `--updates 0` or `--actions 0` leaves that part out.
     Tdmpc2 {
         /// Presets to time (default: model sizes 1 and 5 and the CPU preset).
         #[arg(long = "preset", default_values_t = ["1".to_string(), "5".to_string(), "cpu".to_string()])]
@@ -230,11 +232,17 @@ enum BenchWhat {
         /// libtorch intra-op threads.
         #[arg(long, default_value_t = 1)]
         threads: i32,
+        /// A config override applied to every preset timed (repeatable), e.g. `--set
+        /// batch_size=256` or `--set num_samples=2048`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/tdmpc2.json")]
         out: PathBuf,
     },
-    /// TOLD-ZERO: tree-search simulations per second, tree alone and with an MLP model.
+    /// TOLD-ZERO: tree-search simulations per second, tree alone and with an MLP model; and the
+    /// TOLD-ZERO agent's update, search step and evaluation step at the zero preset, with their
+    /// matmul work and its rate as a fraction of the machine's matmul rate.
     ToldZero {
         /// Roots searched together.
         #[arg(long, default_value_t = 8)]
@@ -248,6 +256,15 @@ enum BenchWhat {
         /// Searches to time.
         #[arg(long, default_value_t = 200)]
         searches: usize,
+        /// Leave out the TOLD-ZERO agent at the zero preset (its update, search step and
+        /// evaluation step), timing the searches alone.
+        #[arg(long)]
+        no_agent: bool,
+        /// Also time mctx's `muzero_policy` and `gumbel_muzero_policy`, jit-compiled by JAX on one
+        /// CPU thread, over a JAX copy of the same search model (weights exported from ours),
+        /// beside our frozen-model search, alternating (needs jax and mctx: scripts/bootstrap.sh).
+        #[arg(long)]
+        mctx: bool,
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/told_zero.json")]
         out: PathBuf,
@@ -393,8 +410,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { checkpoint, episodes, seed, device, set } => eval_cmd(&checkpoint, episodes, seed, &device, &set),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
-        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, out } } => bench::tdmpc2(&presets, updates, actions, threads, &out),
-        Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, out } } => bench::told_zero(roots, simulations, actions, searches, &out),
+        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, out } } => bench::tdmpc2(&presets, updates, actions, threads, &set, &out),
+        Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, no_agent, mctx, out } } => bench::told_zero(roots, simulations, actions, searches, !no_agent, mctx, &out),
     }
 }
 

@@ -214,11 +214,16 @@ impl Mlp {
         for s in &self.specs {
             let (w, b) = (p.next().expect("weight"), p.next().expect("bias"));
             // The bias is added inside the matmul (one fused op, and one fewer in backward).
-            h = match (self.members, h.dim()) {
-                (None, 2) => b.addmm(&h, w),
-                (Some(_), 3) => b.baddbmm(&h, w, 1.0, 1.0),
-                _ => h.matmul(w) + b,
+            let x = h;
+            h = match (self.members, x.dim()) {
+                (None, 2) => b.addmm(&x, w),
+                (Some(_), 3) => b.baddbmm(&x, w, 1.0, 1.0),
+                _ => x.matmul(w) + b,
             };
+            let members = if self.members.is_some() { w.size()[0] } else { 1 };
+            let recorded = h.requires_grad();
+            let rows = x.size()[x.dim() - 2];
+            crate::flops::add(crate::flops::dense(rows as u64, s.inp as u64, s.out as u64, members as u64, recorded && w.requires_grad(), recorded && x.requires_grad()));
             if s.normed {
                 if s.dropout > 0.0 {
                     h = dropout(&h, s.dropout, train);

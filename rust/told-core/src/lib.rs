@@ -12,6 +12,7 @@
 //! | [`train`], [`eval`] | the training loop and evaluation |
 //! | [`results`], [`checkpoint`], [`lock`], [`progress`] | the run folder: run.json, eval.csv, train.jsonl, checksummed checkpoints, the writer's lock; the progress line |
 //! | [`draws`] | a tape of every random draw, for the tests against the official code |
+//! | [`flops`] | the matmul arithmetic the layers run, counted for the benchmarks |
 //!
 //! The names most code needs are re-exported here.
 
@@ -22,6 +23,7 @@ pub mod config;
 pub mod draws;
 mod error;
 pub mod eval;
+pub mod flops;
 pub mod inference;
 pub mod layers;
 pub mod lock;

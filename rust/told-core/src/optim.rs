@@ -71,6 +71,11 @@ impl Adam {
                 if !g.defined() {
                     continue;
                 }
+                if fused::takes(&[&self.params[i], &g, &self.m[i], &self.v[i]]) {
+                    let c = fused::Coefs { beta1: self.beta1, beta2: self.beta2, bc2_sqrt, eps: self.eps, step: self.lrs[i] / bc1 };
+                    fused::adam(&self.params[i], &g, &self.m[i], &self.v[i], &c);
+                    continue;
+                }
                 // m <- beta1 m + (1 - beta1) g and v <- beta2 v + (1 - beta2) g^2 as lerps, and
                 // the step in place: 9 kernels and 3 temporaries per parameter (13 and 8 as
                 // separate products and sums).
@@ -106,6 +111,113 @@ impl Adam {
     }
 }
 
+/// Adam's step in two passes over a parameter's data (and libtorch's `sqrt` between them),
+/// for contiguous f32 CPU tensors, where [`Adam::step`]'s general form runs nine libtorch
+/// kernels: the same float operations in the same order with the same roundings (the lerps are
+/// fused multiply-adds in libtorch's kernels as here), so the same result to the bit (a test
+/// checks). The square root stays libtorch's: its vectorised `sqrt` is not the correctly
+/// rounded one (it differs by an ulp in about one element in six), and a correctly rounded one
+/// here would change every run's numbers.
+mod fused {
+    use tch::{Device, Kind, Tensor};
+
+    pub struct Coefs {
+        pub beta1: f64,
+        pub beta2: f64,
+        pub bc2_sqrt: f64,
+        pub eps: f64,
+        /// `lr / (1 - beta1^t)`.
+        pub step: f64,
+    }
+
+    /// Whether every tensor is a contiguous f32 CPU tensor of the first one's size.
+    pub fn takes(ts: &[&Tensor]) -> bool {
+        let n = ts[0].numel();
+        ts.iter().all(|t| t.device() == Device::Cpu && t.kind() == Kind::Float && t.is_contiguous() && t.numel() == n)
+    }
+
+    /// libtorch's CPU `lerp` with a scalar weight: `start + w (end - start)` for `|w| < 0.5`,
+    /// else `end + (w - 1) (end - start)`, each one fused multiply-add.
+    #[inline(always)]
+    fn lerp(start: f32, end: f32, w: f32) -> f32 {
+        if w.abs() < 0.5 { w.mul_add(end - start, start) } else { (w - 1.0).mul_add(end - start, end) }
+    }
+
+    /// The moments: `m <- lerp(m, g, 1 - beta1)`, `v <- lerp(v, g^2, 1 - beta2)`.
+    #[inline(always)]
+    fn moments(g: &[f32], m: &mut [f32], v: &mut [f32], w1: f32, w2: f32) {
+        for ((&g, m), v) in g.iter().zip(m.iter_mut()).zip(v.iter_mut()) {
+            *m = lerp(*m, g, w1);
+            *v = lerp(*v, g * g, w2);
+        }
+    }
+
+    /// The step from the moments and `sqrt(v)`: `p <- p - m / (sqrt(v) / bc2_sqrt + eps) * step`.
+    #[inline(always)]
+    fn apply(p: &mut [f32], m: &[f32], sqrt_v: &[f32], bc2_sqrt: f32, eps: f32, step: f32) {
+        for ((p, &m), &s) in p.iter_mut().zip(m).zip(sqrt_v) {
+            *p -= m / (s / bc2_sqrt + eps) * step;
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn moments_fma(g: &[f32], m: &mut [f32], v: &mut [f32], w1: f32, w2: f32) {
+        moments(g, m, v, w1, w2)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn apply_avx2(p: &mut [f32], m: &[f32], sqrt_v: &[f32], bc2_sqrt: f32, eps: f32, step: f32) {
+        apply(p, m, sqrt_v, bc2_sqrt, eps, step)
+    }
+
+    /// The f32 data of a contiguous CPU tensor.
+    ///
+    /// SAFETY (for the caller): `t` is a contiguous f32 CPU tensor, and no other slice of its
+    /// storage is alive while this one is.
+    #[allow(unsafe_code, clippy::mut_from_ref)]
+    unsafe fn data(t: &Tensor) -> &mut [f32] {
+        unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, t.numel()) }
+    }
+
+    /// One step on `p` from gradient `g` and moments `m`, `v` (all checked by [`takes`]).
+    pub fn adam(p: &Tensor, g: &Tensor, m: &Tensor, v: &Tensor, c: &Coefs) {
+        assert!(takes(&[p, g, m, v]), "fused Adam takes contiguous f32 CPU tensors of one size");
+        // Scalars as libtorch's float kernels see them.
+        let (w1, w2) = ((1.0 - c.beta1) as f32, (1.0 - c.beta2) as f32);
+        #[cfg(target_arch = "x86_64")]
+        let fma = crate::inference::kernels::simd_width() >= 256;
+        // SAFETY: `p`, `g`, `m`, `v` are contiguous f32 CPU tensors of one size (checked
+        // above) with distinct storages (a parameter, its gradient, its two moments); each
+        // slice is the only one of its storage while it lives.
+        #[allow(unsafe_code)]
+        unsafe {
+            let (gs, ms, vs) = (data(g), data(m), data(v));
+            #[cfg(target_arch = "x86_64")]
+            if fma {
+                moments_fma(gs, ms, vs, w1, w2);
+            } else {
+                moments(gs, ms, vs, w1, w2);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            moments(gs, ms, vs, w1, w2);
+        }
+        let sqrt_v = v.sqrt();
+        let (bc2, eps, step) = (c.bc2_sqrt as f32, c.eps as f32, c.step as f32);
+        // SAFETY: as above; `sqrt_v` is a new contiguous f32 CPU tensor of the same size.
+        #[allow(unsafe_code)]
+        unsafe {
+            let (ps, ms, ss) = (data(p), data(m), data(&sqrt_v));
+            #[cfg(target_arch = "x86_64")]
+            if fma {
+                return apply_avx2(ps, ms, ss, bc2, eps, step);
+            }
+            apply(ps, ms, ss, bc2, eps, step)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,6 +239,39 @@ mod tests {
             for (g, w) in got.iter().zip(want) {
                 assert!((g - w).abs() < 1e-5, "step {k}: {got:?} vs {want:?}");
             }
+        }
+    }
+
+    /// The fused step against libtorch's nine kernels (the form `step` runs for other
+    /// tensors) on random parameters, gradients and lengths with vector remainders, over
+    /// several steps and two learning rates: equal to the bit.
+    #[test]
+    fn the_fused_step_is_libtorchs_to_the_bit() {
+        let reference = |p: &Tensor, g: &Tensor, m: &Tensor, v: &Tensor, c: &fused::Coefs| {
+            tch::no_grad(|| {
+                let _ = m.shallow_clone().lerp_(g, 1.0 - c.beta1);
+                let _ = v.shallow_clone().lerp_(&g.square(), 1.0 - c.beta2);
+                let mut denom = v.sqrt();
+                let _ = denom.g_div_scalar_(c.bc2_sqrt).g_add_scalar_(c.eps);
+                let mut update = m / &denom;
+                let _ = update.g_mul_scalar_(c.step);
+                let _ = p.shallow_clone().g_sub_(&update);
+            })
+        };
+        for (n, lr) in [(101i64, 3e-4), (65 * 256 + 3, 1e-2), (7, 0.3)] {
+            let opts = (Kind::Float, tch::Device::Cpu);
+            let (p0, m0, v0) = (Tensor::randn([n], opts), Tensor::randn([n], opts) * 0.1, Tensor::rand([n], opts) * 0.01);
+            let (pa, ma, va) = (p0.copy(), m0.copy(), v0.copy());
+            let (pb, mb, vb) = (p0.copy(), m0.copy(), v0.copy());
+            for t in 1..=4 {
+                let g = Tensor::randn([n], opts) * 10f64.powi(-t);
+                let c = fused::Coefs { beta1: 0.9, beta2: 0.999, bc2_sqrt: (1.0 - 0.999f64.powi(t)).sqrt(), eps: 1e-8, step: lr / (1.0 - 0.9f64.powi(t)) };
+                reference(&pa, &g, &ma, &va, &c);
+                fused::adam(&pb, &g, &mb, &vb, &c);
+            }
+            assert!(ma.equal(&mb) && va.equal(&vb), "moments differ at n = {n}");
+            assert!(pa.equal(&pb), "parameters differ at n = {n}: max {}", (&pa - &pb).abs().max().double_value(&[]));
+            assert!(!pa.equal(&p0), "the step moved nothing");
         }
     }
 

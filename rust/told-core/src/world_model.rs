@@ -176,6 +176,20 @@ impl WorldModel {
         }
     }
 
+    /// A sampled action alone: the `action` of [`WorldModel::pi`], from the same draw (so the
+    /// same value and the same generator state after), without the mean, log-density and
+    /// entropy terms the planners and TD targets do not use.
+    pub fn pi_action(&self, z: &Tensor) -> Tensor {
+        if self.discrete {
+            return self.pi(z).action;
+        }
+        let out = self.pi.forward(z, false);
+        let chunks = out.chunk(2, -1);
+        let (mu, log_std) = (&chunks[0], math::log_std(&chunks[1], self.log_std_min, self.log_std_dif));
+        let eps = draws::randn_like("pi", mu);
+        (mu + &eps * log_std.exp()).tanh()
+    }
+
     /// Discrete policies: pi(.|z) alone, `[..., A]` (what the search and the TD target need,
     /// without the draw, argmax and entropy of [`WorldModel::pi`]).
     pub fn pi_probs(&self, z: &Tensor) -> Tensor {
@@ -264,7 +278,7 @@ impl crate::planner::LatentModel for WorldModel {
         math::two_hot_inv(&self.reward_logits(z, a), &self.bins)
     }
     fn pi_sample(&self, z: &Tensor) -> Tensor {
-        self.pi(z).action
+        self.pi_action(z)
     }
     fn q_avg(&self, z: &Tensor, a: &Tensor) -> Tensor {
         self.q(z, a, QReduce::Avg, QParams::Online, false)
@@ -302,6 +316,25 @@ mod tests {
         let p = m.pi(&z);
         assert_eq!(p.action.size(), [7, 2]);
         assert!(p.action.abs().max().double_value(&[]) <= 1.0);
+    }
+
+    /// The planners' sampled action is the full policy's, from the same draw, and leaves the
+    /// generator where the full policy does.
+    #[test]
+    fn pi_action_is_the_policys_sampled_action() {
+        crate::test_util::in_own_process("world_model::tests::pi_action_is_the_policys_sampled_action", || {
+            let m = WorldModel::new(&small(), 5, 2, false, Device::Cpu);
+            let z = m.encode(&Tensor::randn([9, 5], (Kind::Float, Device::Cpu)));
+            tch::manual_seed(3);
+            let full = m.pi(&z).action;
+            let after_full = Tensor::randn([4], (Kind::Float, Device::Cpu));
+            tch::manual_seed(3);
+            let alone = m.pi_action(&z);
+            let after_alone = Tensor::randn([4], (Kind::Float, Device::Cpu));
+            assert!(full.equal(&alone), "{full:?} vs {alone:?}");
+            assert!(after_full.equal(&after_alone));
+            assert!(full.abs().max().double_value(&[]) > 0.0);
+        });
     }
 
     #[test]

@@ -68,7 +68,7 @@ pub struct Gaussian;
 
 impl Objective for Gaussian {
     fn bootstrap(&self, m: &WorldModel, z: &Tensor) -> Tensor {
-        let a = m.pi(z).action;
+        let a = m.pi_action(z);
         m.q(z, &a, QReduce::Min, QParams::Target, false)
     }
 

@@ -131,6 +131,7 @@ fn affine_rows(x: &[f32], w: &[f32], y: &mut [f32], rows: usize) {
     }
     let (k, n) = (x.len() / rows, y.len() / rows);
     assert!(x.len() == rows * k && y.len() == rows * n && w.len() == k * n, "frozen layer: {rows} rows, x {}, W {}, y {}", x.len(), w.len(), y.len());
+    crate::flops::add(2 * (rows * k * n) as u64);
     #[cfg(target_arch = "x86_64")]
     // SAFETY: the CPU has the features the variant is compiled for (checked at run time).
     #[allow(unsafe_code)]

@@ -196,7 +196,18 @@ pub fn matmul_gflops() -> f64 {
 /// taken out), and with a latent-128 MLP world model on one thread, frozen into plain Rust
 /// (what TOLD-ZERO searches with on the CPU) and in libtorch. Root-simulations per second
 /// (one per root per simulation).
-pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, with_agent: bool, with_mctx: bool, out: &Path) -> anyhow::Result<()> {
+/// What `told bench told-zero` times besides the searches.
+pub struct ToldZeroExtras {
+    /// The TOLD-ZERO agent at the zero preset.
+    pub agent: bool,
+    /// mctx over a JAX copy of the same model.
+    pub mctx: bool,
+    /// LightZero's ctree search, with this Python (None: not timed).
+    pub lightzero: Option<Option<PathBuf>>,
+}
+
+pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, extras: ToldZeroExtras, out: &Path) -> anyhow::Result<()> {
+    let lightzero_py = extras.lightzero.map(lightzero_python).transpose()?;
     use told_core::config::{Config, Resolved, Task};
     use told_core::world_model::WorldModel;
     tch::set_num_threads(1);
@@ -249,8 +260,12 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
     for row in &mut rows {
         row["frozen_mlp_model_fraction_of_matmul_rate"] = json!(row["frozen_mlp_model_gflops"].as_f64().unwrap_or(f64::NAN) / gflops);
     }
-    let agent = if with_agent { told_zero_agent(actions, searches.clamp(5, 50), gflops)? } else { Value::Null };
-    let mctx = if with_mctx { mctx_side_by_side(roots, simulations, actions, searches, None)? } else { Value::Null };
+    let agent = if extras.agent { told_zero_agent(actions, searches.clamp(5, 50), gflops)? } else { Value::Null };
+    let mctx = if extras.mctx { mctx_side_by_side(roots, simulations, actions, searches, None)? } else { Value::Null };
+    let lightzero = match lightzero_py {
+        Some(py) => lightzero_side_by_side(roots, simulations, actions, searches, py)?,
+        None => Value::Null,
+    };
     let report = json!({
         "benchmark": "TOLD-ZERO tree search throughput, root-simulations per second, CPU, 1 libtorch thread",
         "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
@@ -258,6 +273,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         "results": rows,
         "zero_preset_agent": agent,
         "mctx_same_model": mctx,
+        "lightzero_ctree": lightzero,
     });
     write_report(out, report)
 }
@@ -366,6 +382,71 @@ fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches:
         "mctx": answer,
         "puct_ratio_ours_over_mctx": before.0.min(after.0) / rate("muzero"),
         "gumbel_ratio_ours_over_mctx": before.1.min(after.1) / rate("gumbel"),
+    }))
+}
+
+/// LightZero's search timer (`scripts/lightzero_search_bench.py`), carried by the binary.
+const LIGHTZERO_BENCH: &str = include_str!("../../../scripts/lightzero_search_bench.py");
+
+/// The LightZero environment's Python: `python`, else `$VIRTUAL_ENV/bin/python` when that
+/// environment is not the project's own (`$TOLD_VENV`), as `eval "$(scripts/bootstrap.sh --env
+/// --lightzero)"` sets them.
+fn lightzero_python(python: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    if let Some(p) = python {
+        return Ok(p);
+    }
+    let venv = std::env::var_os("VIRTUAL_ENV").filter(|v| !v.is_empty());
+    match venv {
+        Some(v) if std::env::var_os("TOLD_VENV").as_ref() != Some(&v) => Ok(Path::new(&v).join("bin").join("python")),
+        _ => bail!("--lightzero needs the LightZero environment's Python: run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\", or pass --lightzero-python PATH"),
+    }
+}
+
+/// LightZero's compiled MuZero search (`MuZeroMCTSCtree`) with its own CartPole MLP model and
+/// with a constant model, in its environment, between two timings of our frozen-model pUCT
+/// search and tree operations on the same roots, simulations and actions.
+fn lightzero_side_by_side(roots: usize, simulations: usize, actions: usize, searches: usize, python: PathBuf) -> anyhow::Result<Value> {
+    use told_core::config::{Config, Resolved, Task};
+    use told_core::planner::mcts::SearchKind;
+    use told_core::world_model::WorldModel;
+    let set = [format!("simulations={simulations}"), "search=puct".into(), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
+    let cfg = Config::for_run("zero", &set, None)?;
+    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
+    let scfg = Resolved::new(cfg.clone(), task)?.search();
+    let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
+    let frozen = told_core::inference::FrozenModel::new(&model);
+    let z = tch::no_grad(|| model.encode(&tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu))));
+    let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
+    let ours = || {
+        let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
+        let t0 = Instant::now();
+        for _ in 0..searches {
+            let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
+        }
+        let model_sims = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
+        (model_sims, bench_tree_ops(roots, simulations, actions, searches, SearchKind::Puct).tree_only_sims_per_sec)
+    };
+    let before = ours();
+    let script = std::env::temp_dir().join(format!("told-lightzero-bench-{}.py", std::process::id()));
+    std::fs::write(&script, LIGHTZERO_BENCH)?;
+    eprintln!("LightZero (timing with {}) ...", python.display());
+    let req = json!({"roots": roots, "simulations": simulations, "actions": actions, "searches": searches, "discount": scfg.discount});
+    let answer = told_envs::pyscript::run_json(&python, &[], &script, &req, "LightZero timer", "run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\"");
+    let _ = std::fs::remove_file(&script);
+    let answer = answer.map_err(anyhow::Error::msg)?;
+    let after = ours();
+    let lz = |k: &str| answer[k].as_f64().unwrap_or(f64::NAN);
+    eprintln!(
+        "pUCT, {roots} roots x {simulations} sims: ours {:.0}-{:.0} sims/s with our frozen latent-128 model, LightZero ctree {:.0} with its MuZeroModelMLP; tree alone: ours {:.0}-{:.0}, LightZero with a constant model {:.0}",
+        before.0.min(after.0), before.0.max(after.0), lz("with_mlp_model_sims_per_s"), before.1.min(after.1), before.1.max(after.1), lz("constant_model_sims_per_s")
+    );
+    Ok(json!({
+        "roots": roots, "simulations": simulations, "actions": actions, "searches": searches,
+        "ours_frozen_latent128_sims_per_s": [before.0, after.0], "ours_tree_ops_sims_per_s": [before.1, after.1],
+        "ours_note": "pUCT without root noise, the zero preset's networks at enc, mlp and latent 128, timed before and after LightZero's",
+        "lightzero": answer,
+        "ratio_ours_over_lightzero_with_models": before.0.min(after.0) / lz("with_mlp_model_sims_per_s"),
+        "ratio_ours_tree_over_lightzero_constant_model": before.1.min(after.1) / lz("constant_model_sims_per_s"),
     }))
 }
 

@@ -265,6 +265,14 @@ enum BenchWhat {
         /// beside our frozen-model search, alternating (needs jax and mctx: scripts/bootstrap.sh).
         #[arg(long)]
         mctx: bool,
+        /// Also time LightZero's compiled MuZero search (MuZeroMCTSCtree) with its own CartPole
+        /// MLP model and with a constant model, in the LightZero environment, beside ours
+        /// (run under eval "$(scripts/bootstrap.sh --env --lightzero)", or give --lightzero-python).
+        #[arg(long)]
+        lightzero: bool,
+        /// The LightZero environment's Python for --lightzero.
+        #[arg(long, value_name = "PYTHON")]
+        lightzero_python: Option<PathBuf>,
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/told_zero.json")]
         out: PathBuf,
@@ -411,7 +419,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, out } } => bench::tdmpc2(&presets, updates, actions, threads, &set, &out),
-        Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, no_agent, mctx, out } } => bench::told_zero(roots, simulations, actions, searches, !no_agent, mctx, &out),
+        Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, no_agent, mctx, lightzero, lightzero_python, out } } => {
+            let extras = bench::ToldZeroExtras { agent: !no_agent, mctx, lightzero: (lightzero || lightzero_python.is_some()).then_some(lightzero_python) };
+            bench::told_zero(roots, simulations, actions, searches, extras, &out)
+        }
     }
 }
 

@@ -276,3 +276,43 @@ fn eval_of_a_run_without_a_checkpoint_says_so() {
     assert!(err.contains("has no checkpoint to evaluate yet") && !err.contains("--resume"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `told bench tdmpc2` applies `--set` to the preset it times and reports each call's counted
+/// matmul work: for the update, exactly what the cpu preset's shapes give at batch 8 (so the
+/// count is wired into the layers the update runs), and a share of the matmul rate that is a
+/// rate, not a count.
+#[test]
+fn bench_tdmpc2_reports_the_counted_work_of_the_config_it_timed() {
+    let dir = tmp("bench-tdmpc2");
+    let out = dir.join("b.json");
+    let o = told(&[
+        "bench", "tdmpc2", "--preset", "cpu", "--updates", "2", "--actions", "1", "--set", "batch_size=8", "--set", "num_samples=16",
+        "--set", "num_elites=4", "--set", "num_pi_trajs=2", "--out", out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let row = &r["results"][0];
+    assert_eq!(row["batch_size"], 8);
+    assert_eq!(r["overrides"][0], "batch_size=8");
+    assert!(r.get("official_pytorch_single_thread").is_none(), "no figures quoted from elsewhere");
+    // The cpu preset (obs 3, action 1; enc 128, mlp 256, latent 64, 101 bins, 2 Q heads, H = 3),
+    // batch B = 8: the TD target (no gradient), the model's step and the policy's step.
+    let (b, h) = (8u64, 3u64);
+    let mlp = |i: u64, o: u64| i * 256 + 256 * 256 + 256 * o; // two hidden layers of 256
+    let (enc1, enc2) = (3 * 128, 128 * 64);
+    let (dynamics, reward, pi, q) = (mlp(65, 64), mlp(65, 101), mlp(64, 2), 2 * mlp(65, 101));
+    let td = h * b * (enc1 + enc2 + pi + q);
+    // Forward, then backward: weights everywhere, inputs except the observations'.
+    let grads = |fwd: u64, first_in: u64| 3 * fwd - first_in;
+    let model = grads(b * (enc1 + enc2), b * enc1) // z_0 = h(s_0)
+        + grads(h * b * dynamics, 0) + grads(h * b * reward, 0) + grads(h * b * q, 0);
+    // Policy step on H + 1 detached latents: pi with its weight gradients (its input needs none),
+    // Q with detached weights (input gradients only).
+    let policy = grads((h + 1) * b * pi, (h + 1) * b * 64 * 256) + 2 * (h + 1) * b * q;
+    let want = 2 * (td + model + policy);
+    assert_eq!(row["update_gflop"].as_f64().unwrap(), want as f64 / 1e9, "counted {} GFLOP", row["update_gflop"]);
+    let share = row["update_fraction_of_matmul_rate"].as_f64().unwrap();
+    assert!(share > 0.0 && share < 2.0, "share {share}");
+    assert!(row["mppi_action_gflop"].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

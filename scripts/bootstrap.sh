@@ -109,10 +109,10 @@ fi
 
 step="install the test-only packages (scripts/requirements-test.txt)"
 if [ ! -f "$venv/.test-$test_key" ]; then
-  say "installing the test-only packages (mctx, jax)"
+  say "installing the test-only packages (mctx, jax, tensordict)"
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --progress-bar off \
     -r "$root/scripts/requirements-test.txt" -c "$root/scripts/constraints.txt" || fail
-  "$venv/bin/python" -c 'import mctx, jax' || fail
+  "$venv/bin/python" -c 'import mctx, jax, tensordict' || fail
   rm -f "$venv"/.test-* && touch "$venv/.test-$test_key"
 fi
 

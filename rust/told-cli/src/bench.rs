@@ -87,14 +87,21 @@ const EVAL_ROOTS: usize = 10;
 /// alone; MPPI also for one evaluation step of [`EVAL_ROOTS`] episodes) for model sizes 1
 /// and 5 and the CPU preset, on Pendulum-sized inputs, with the machine's 512-wide fp32
 /// matmul rate measured in the same run.
-pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, set: &[String], out: &Path) -> anyhow::Result<()> {
+pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, set: &[String], official_src: Option<&Path>, out: &Path) -> anyhow::Result<()> {
     use told_core::agent::{Agent, TdMpc2, Transition};
     use told_core::config::{Config, Resolved, Task};
+    if let Some(src) = official_src
+        && !src.join("tdmpc2").join("tdmpc2.py").is_file()
+    {
+        bail!("--official-src {}: not a checkout of nicklashansen/tdmpc2 (no tdmpc2/tdmpc2.py); git clone https://github.com/nicklashansen/tdmpc2 and pass its folder", src.display());
+    }
     tch::set_num_threads(1);
     let gflops = matmul_gflops();
     eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
     tch::set_num_threads(threads.max(1));
     let mut rows = Vec::new();
+    // Each preset's agent and root observation, kept for the second timing beside the official code.
+    let mut kept: Vec<(TdMpc2, Vec<f32>, Config)> = Vec::new();
     for preset in presets {
         let mut overrides = vec!["seed_steps=0".to_string(), "mpc=true".to_string()];
         overrides.extend(set.iter().cloned());
@@ -150,15 +157,76 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
             "mppi_eval_step_fraction_of_matmul_rate": mppi_eval.fraction(gflops), "policy_action_fraction_of_matmul_rate": pol.fraction(gflops),
             "num_samples": cfg.num_samples, "iterations": cfg.iterations, "horizon": cfg.horizon, "batch_size": cfg.batch_size, "td_steps": cfg.td_steps,
         }));
+        if official_src.is_some() {
+            kept.push((agent, obs, cfg));
+        }
     }
+    let official = match official_src {
+        Some(src) => official_side_by_side(src, &mut kept, presets, updates, actions, &mut rows)?,
+        None => Value::Null,
+    };
     let report = json!({
         "benchmark": "TD-MPC2 on Pendulum-sized inputs (obs 3, action 1), CPU", "overrides": set,
+        "official": official,
         "threads": threads, "omp_wait_policy": std::env::var("OMP_WAIT_POLICY").ok(),
         "matmul_512_gflops": gflops, "updates_timed": updates, "actions_timed": actions,
         "flops": FLOPS_NOTE,
         "results": rows,
     });
     write_report(out, report)
+}
+
+/// The official code's timer (`scripts/official_tdmpc2_bench.py`), carried by the binary.
+const OFFICIAL_BENCH: &str = include_str!("../../../scripts/official_tdmpc2_bench.py");
+
+/// Times the official TD-MPC2 code (the checkout `src`, patched for the CPU in a temporary copy)
+/// on each preset's config, then ours again on the same agents: each row gets the official
+/// update and MPPI action, ours twice (before and after), and official / ours (ours' faster).
+fn official_side_by_side(
+    src: &Path,
+    kept: &mut [(told_core::agent::TdMpc2, Vec<f32>, told_core::config::Config)],
+    presets: &[String],
+    updates: usize,
+    actions: usize,
+    rows: &mut [Value],
+) -> anyhow::Result<Value> {
+    let configs: Vec<Value> = presets.iter().zip(kept.iter()).map(|(p, k)| json!({"name": p, "config": serde_json::to_value(&k.2).unwrap_or(Value::Null)})).collect();
+    let req = json!({"src": src, "obs_dim": 3, "action_dim": 1, "episode_length": 200, "updates": updates.max(1), "actions": actions.max(1), "presets": configs});
+    let script = std::env::temp_dir().join(format!("told-official-bench-{}.py", std::process::id()));
+    std::fs::write(&script, OFFICIAL_BENCH)?;
+    let py = told_envs::pyscript::project_python();
+    eprintln!("the official code (timing with {}) ...", py.display());
+    let answer = told_envs::pyscript::run_json(&py, &[], &script, &req, "official TD-MPC2 timer", "run scripts/bootstrap.sh (it installs tensordict), then eval \"$(scripts/bootstrap.sh --env)\"");
+    let _ = std::fs::remove_file(&script);
+    let answer = answer.map_err(anyhow::Error::msg)?;
+    for (i, (agent, obs, _)) in kept.iter_mut().enumerate() {
+        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<f64> {
+            f()?;
+            let t0 = Instant::now();
+            for _ in 0..n {
+                f()?;
+            }
+            Ok(t0.elapsed().as_secs_f64() / n as f64 * 1e3)
+        };
+        let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates.max(1))?;
+        let o = obs.clone();
+        let act = time(&mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) }, actions.max(1))?;
+        let off = &answer["results"][i];
+        let row = &mut rows[i];
+        let (u0, a0) = (row["update_ms"].as_f64().unwrap_or(f64::NAN), row["mppi_action_ms"].as_f64().unwrap_or(f64::NAN));
+        let (ou, oa) = (off["update_ms"].as_f64().unwrap_or(f64::NAN), off["mppi_action_ms"].as_f64().unwrap_or(f64::NAN));
+        eprintln!(
+            "preset {:<6} official: update {ou:>7.1} ms, MPPI action {oa:>7.1} ms ({} parameters); ours {:.1}-{:.1} / {:.1}-{:.1} ms: official / ours {:.2}x / {:.2}x",
+            row["preset"].as_str().unwrap_or("?"), off["num_params"], u0.min(upd), u0.max(upd), a0.min(act), a0.max(act), ou / u0.min(upd), oa / a0.min(act)
+        );
+        row["official"] = json!({
+            "update_ms": ou, "mppi_action_ms": oa, "num_params": off["num_params"],
+            "ours_update_ms": [u0, upd], "ours_mppi_action_ms": [a0, act],
+            "update_ratio_official_over_ours": ou / u0.min(upd), "mppi_action_ratio_official_over_ours": oa / a0.min(act),
+        });
+    }
+    Ok(json!({"src": src, "commit": answer["commit"], "versions": answer["versions"], "order": "ours, then the official code (all presets, one process), then ours again",
+              "patch": "tdmpc2.py and common/*.py copied; cuda:0 -> cpu, Adam capturable=False, the world model not moved with .to(device); compile false"}))
 }
 
 /// How the benches count floating-point operations (see `told_core::flops`).

@@ -236,6 +236,11 @@ enum BenchWhat {
         /// batch_size=256` or `--set num_samples=2048`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Also time the official code on each preset's config, in the same invocation between
+        /// two timings of ours: DIR is a checkout of nicklashansen/tdmpc2 (git clone it), copied
+        /// and patched for the CPU in a temporary folder (needs tensordict: scripts/bootstrap.sh).
+        #[arg(long, value_name = "DIR")]
+        official_src: Option<PathBuf>,
         /// Where to write the JSON report.
         #[arg(long, default_value = "results/bench/tdmpc2.json")]
         out: PathBuf,
@@ -418,7 +423,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { checkpoint, episodes, seed, device, set } => eval_cmd(&checkpoint, episodes, seed, &device, &set),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
-        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, out } } => bench::tdmpc2(&presets, updates, actions, threads, &set, &out),
+        Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, official_src, out } } => {
+            bench::tdmpc2(&presets, updates, actions, threads, &set, official_src.as_deref(), &out)
+        }
         Command::Bench { what: BenchWhat::ToldZero { roots, simulations, actions, searches, no_agent, mctx, lightzero, lightzero_python, out } } => {
             let extras = bench::ToldZeroExtras { agent: !no_agent, mctx, lightzero: (lightzero || lightzero_python.is_some()).then_some(lightzero_python) };
             bench::told_zero(roots, simulations, actions, searches, extras, &out)

@@ -316,3 +316,18 @@ fn bench_tdmpc2_reports_the_counted_work_of_the_config_it_timed() {
     assert!(row["mppi_action_gflop"].as_f64().unwrap() > 0.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--official-src` refuses a folder that is not a checkout of the official code, says what to
+/// pass, and writes no report.
+#[test]
+fn bench_official_src_must_be_a_checkout() {
+    let dir = tmp("bench-official");
+    std::fs::create_dir_all(&dir).unwrap();
+    let o = told(&["bench", "tdmpc2", "--preset", "cpu", "--updates", "1", "--actions", "1", "--set", "batch_size=8", "--set", "num_samples=16",
+        "--set", "num_elites=4", "--set", "num_pi_trajs=2", "--official-src", dir.to_str().unwrap(), "--out", dir.join("b.json").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("not a checkout of nicklashansen/tdmpc2") && err.contains("tdmpc2/tdmpc2.py"), "{err}");
+    assert!(!dir.join("b.json").exists(), "no report for a failed comparison");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -331,3 +331,24 @@ fn bench_official_src_must_be_a_checkout() {
     assert!(!dir.join("b.json").exists(), "no report for a failed comparison");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `told bench told-zero --mctx` times mctx over a JAX copy of our search model; the comparison
+/// means something only if the copy computes what ours does: its root priors and values on the
+/// same latents equal ours to float rounding, and both sides report a rate. Needs the project's
+/// Python with jax and mctx (scripts/bootstrap.sh), as the mctx golden tests do.
+#[test]
+fn bench_mctx_copy_computes_our_model() {
+    let dir = tmp("bench-mctx");
+    let out = dir.join("b.json");
+    let o = told(&["bench", "told-zero", "--no-agent", "--mctx", "--roots", "3", "--simulations", "8", "--searches", "2", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let m = &r["mctx_same_model"];
+    let (prior, value) = (m["mctx"]["check"]["prior_max_abs_diff"].as_f64().unwrap(), m["mctx"]["check"]["value_max_abs_diff"].as_f64().unwrap());
+    assert!(prior < 1e-5 && value < 1e-4, "the JAX copy is off by {prior} (prior) and {value} (value)");
+    for k in ["muzero", "gumbel"] {
+        assert!(m["mctx"][k]["sims_per_s"].as_f64().unwrap() > 0.0, "{k}: {m}");
+    }
+    assert!(m["ours_frozen_sims_per_s"]["gumbel"][0].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -104,18 +104,16 @@ impl DenseMlp {
                 affine_rows(&h, &l.w, &mut y, rows);
                 h = y;
             }
-            for row in h.chunks_mut(l.out) {
-                if let Some((g, beta)) = &l.ln {
+            if let Some((g, beta)) = &l.ln {
+                for row in h.chunks_mut(l.out) {
                     layer_norm(row, g, beta);
                 }
-                match l.act {
-                    Act::Mish => {
-                        let x = row.to_vec();
-                        crate::inference::kernels::mish_slice(&x, row);
-                    }
-                    Act::SimNorm(group) => simnorm(row, group as usize),
-                    Act::Identity => {}
-                }
+            }
+            // Mish elementwise over every row at once, in place; SimNorm per row.
+            match l.act {
+                Act::Mish => crate::inference::kernels::mish_inplace(&mut h),
+                Act::SimNorm(group) => h.chunks_mut(l.out).for_each(|row| simnorm(row, group as usize)),
+                Act::Identity => {}
             }
         }
         h

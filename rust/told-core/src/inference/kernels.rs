@@ -68,6 +68,13 @@ fn mish_loop(x: &[f32], y: &mut [f32]) {
 }
 
 #[inline(always)]
+fn mish_inplace_loop(y: &mut [f32]) {
+    for y in y.iter_mut() {
+        *y = mish_and_grad(*y).0;
+    }
+}
+
+#[inline(always)]
 fn mish_grad_loop(x: &[f32], g: &mut [f32], c: &mut [f32]) {
     for ((g, c), &x) in g.iter_mut().zip(c.iter_mut()).zip(x) {
         let (m, d) = mish_and_grad(x);
@@ -128,6 +135,20 @@ macro_rules! dispatch {
 }
 dispatch!(mish_loop, mish_loop_avx512, mish_loop_avx2, (x: &[f32], y: &mut [f32]));
 dispatch!(mish_grad_loop, mish_grad_loop_avx512, mish_grad_loop_avx2, (x: &[f32], g: &mut [f32], c: &mut [f32]));
+dispatch!(mish_inplace_loop, mish_inplace_loop_avx512, mish_inplace_loop_avx2, (y: &mut [f32]));
+
+/// `y[i] = mish(y[i])` in place (the same values as [`mish_slice`]).
+pub fn mish_inplace(y: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the CPU has the features each variant is compiled for (checked at run time).
+    #[allow(unsafe_code)]
+    match simd() {
+        Simd::Avx512 => return unsafe { mish_inplace_loop_avx512(y) },
+        Simd::Avx2 => return unsafe { mish_inplace_loop_avx2(y) },
+        Simd::Baseline => {}
+    }
+    mish_inplace_loop(y)
+}
 
 /// `y[i] = mish(x[i])`.
 pub fn mish_slice(x: &[f32], y: &mut [f32]) {
@@ -330,6 +351,17 @@ mod tests {
                 assert!((c[i] + x[i] * g[i] - m).abs() <= 1e-6 * m.abs().max(1.0), "{name}: c + x g at {}", x[i]);
             }
         }
+    }
+
+    #[test]
+    fn in_place_mish_is_the_out_of_place_one_to_the_bit() {
+        let x = inputs();
+        let mut want = vec![0.0; x.len()];
+        mish_slice(&x, &mut want);
+        let mut y = x.clone();
+        mish_inplace(&mut y);
+        assert!(y.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())));
+        assert!(y.iter().zip(&x).any(|(a, b)| a != b), "nothing changed");
     }
 
     #[test]

@@ -118,24 +118,13 @@ pub fn tdmpc2(presets: &[String], updates: usize, actions: usize, threads: i32, 
             agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &next, terminated: false, truncated: t % 200 == 199 })?;
             obs = next;
         }
-        // Seconds and matmul FLOPs per call, over `n` calls after one warm-up (NaN for n = 0).
-        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<Timed> {
-            if n == 0 {
-                return Ok(Timed { s: f64::NAN, flops: f64::NAN });
-            }
-            f()?; // warm-up
-            let t0 = Instant::now();
-            let (out, flops) = told_core::flops::counted(|| (0..n).try_for_each(|_| f()));
-            out?;
-            Ok(Timed { s: t0.elapsed().as_secs_f64() / n as f64, flops: flops as f64 / n as f64 })
-        };
-        let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates)?;
+        let upd = timed(updates, &mut || agent.update_once().map(|_| ()).map_err(Into::into))?;
         let o = obs.clone();
-        let mppi = time(&mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) }, actions)?;
+        let mppi = timed(actions, &mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) })?;
         // One evaluation step: the plans of 10 evaluation episodes in one batched call.
         let roots: Vec<&[f32]> = vec![o.as_slice(); EVAL_ROOTS];
-        let mppi_eval = time(&mut || { let _ = agent.plan(&roots, &[false; EVAL_ROOTS], true); Ok(()) }, actions)?;
-        let pol = time(&mut || { let _ = agent.prior(&[&o], false); Ok(()) }, actions * 10)?;
+        let mppi_eval = timed(actions, &mut || { let _ = agent.plan(&roots, &[false; EVAL_ROOTS], true); Ok(()) })?;
+        let pol = timed(actions * 10, &mut || { let _ = agent.prior(&[&o], false); Ok(()) })?;
         eprintln!(
             "preset {preset:<6} params {:>9}  update {:>8.1} ms ({:.1}/s)  MPPI action {:>7.1} ms ({EVAL_ROOTS} roots: {:>7.1} ms)  policy action {:>6.2} ms",
             agent.learner().model().num_params(), upd.s * 1e3, 1.0 / upd.s, mppi.s * 1e3, mppi_eval.s * 1e3, pol.s * 1e3
@@ -192,25 +181,12 @@ fn official_side_by_side(
 ) -> anyhow::Result<Value> {
     let configs: Vec<Value> = presets.iter().zip(kept.iter()).map(|(p, k)| json!({"name": p, "config": serde_json::to_value(&k.2).unwrap_or(Value::Null)})).collect();
     let req = json!({"src": src, "obs_dim": 3, "action_dim": 1, "episode_length": 200, "updates": updates.max(1), "actions": actions.max(1), "presets": configs});
-    let script = std::env::temp_dir().join(format!("told-official-bench-{}.py", std::process::id()));
-    std::fs::write(&script, OFFICIAL_BENCH)?;
-    let py = told_envs::pyscript::project_python();
-    eprintln!("the official code (timing with {}) ...", py.display());
-    let answer = told_envs::pyscript::run_json(&py, &[], &script, &req, "official TD-MPC2 timer", "run scripts/bootstrap.sh (it installs tensordict), then eval \"$(scripts/bootstrap.sh --env)\"");
-    let _ = std::fs::remove_file(&script);
-    let answer = answer.map_err(anyhow::Error::msg)?;
+    let hint = "run scripts/bootstrap.sh (it installs tensordict), then eval \"$(scripts/bootstrap.sh --env)\"";
+    let answer = run_carried_script(&told_envs::pyscript::project_python(), "official-bench", OFFICIAL_BENCH, &req, "the official code", hint)?;
     for (i, (agent, obs, _)) in kept.iter_mut().enumerate() {
-        let time = |f: &mut dyn FnMut() -> anyhow::Result<()>, n: usize| -> anyhow::Result<f64> {
-            f()?;
-            let t0 = Instant::now();
-            for _ in 0..n {
-                f()?;
-            }
-            Ok(t0.elapsed().as_secs_f64() / n as f64 * 1e3)
-        };
-        let upd = time(&mut || agent.update_once().map(|_| ()).map_err(Into::into), updates.max(1))?;
+        let upd = timed(updates.max(1), &mut || agent.update_once().map(|_| ()).map_err(Into::into))?.s * 1e3;
         let o = obs.clone();
-        let act = time(&mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) }, actions.max(1))?;
+        let act = timed(actions.max(1), &mut || { let _ = agent.plan(&[&o], &[false], false); Ok(()) })?.s * 1e3;
         let off = &answer["results"][i];
         let row = &mut rows[i];
         let (u0, a0) = (row["update_ms"].as_f64().unwrap_or(f64::NAN), row["mppi_action_ms"].as_f64().unwrap_or(f64::NAN));
@@ -245,6 +221,56 @@ impl Timed {
     }
 }
 
+/// Seconds and counted matmul FLOPs per call of `f`, over `n` calls after one warm-up (NaN for
+/// `n = 0`).
+fn timed(n: usize, f: &mut dyn FnMut() -> anyhow::Result<()>) -> anyhow::Result<Timed> {
+    if n == 0 {
+        return Ok(Timed { s: f64::NAN, flops: f64::NAN });
+    }
+    f()?; // warm-up
+    let t0 = Instant::now();
+    let (out, flops) = told_core::flops::counted(|| (0..n).try_for_each(|_| f()));
+    out?;
+    Ok(Timed { s: t0.elapsed().as_secs_f64() / n as f64, flops: flops as f64 / n as f64 })
+}
+
+/// Root-simulations per second (and counted FLOPs per second) of `searches` frozen-model
+/// searches from the roots `z` (after one warm-up), without noise.
+fn frozen_search_rate(frozen: &told_core::inference::FrozenModel, z: &[f32], cfg: &mcts::SearchConfig, searches: usize) -> (f64, f64) {
+    let roots = z.len() / frozen.latent_dim;
+    let _ = mcts::search_frozen(frozen, z, cfg, None, None);
+    let t0 = Instant::now();
+    let ((), flops) = told_core::flops::counted(|| {
+        for _ in 0..searches {
+            let _ = mcts::search_frozen(frozen, z, cfg, None, None);
+        }
+    });
+    let s = t0.elapsed().as_secs_f64();
+    ((roots * cfg.num_simulations * searches) as f64 / s, flops as f64 / s)
+}
+
+/// The zero preset's search settings and networks at enc, mlp and latent 128 (what the search
+/// benches time, the size of LightZero's CartPole latent), with `search` and `simulations`.
+fn latent128(search: &str, simulations: usize, actions: usize) -> anyhow::Result<(told_core::config::Config, mcts::SearchConfig)> {
+    use told_core::config::{Config, Resolved, Task};
+    let set = [format!("search={search}"), format!("simulations={simulations}"), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
+    let cfg = Config::for_run("zero", &set, None)?;
+    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
+    let scfg = Resolved::new(cfg.clone(), task)?.search();
+    Ok((cfg, scfg))
+}
+
+/// Runs one of the Python timers the binary carries (`name`, its text `body`) with `py` on the
+/// request `req`: written to a temporary file, run, removed. `what` and `hint` go into errors.
+fn run_carried_script(py: &Path, name: &str, body: &str, req: &Value, what: &str, hint: &str) -> anyhow::Result<Value> {
+    let script = std::env::temp_dir().join(format!("told-{name}-{}.py", std::process::id()));
+    std::fs::write(&script, body)?;
+    eprintln!("{what} (timing with {}) ...", py.display());
+    let answer = told_envs::pyscript::run_json(py, &[], &script, req, what, hint);
+    let _ = std::fs::remove_file(&script);
+    answer.map_err(anyhow::Error::msg)
+}
+
 /// GFLOP/s of a 512x512 by 512x512 fp32 matmul on the current libtorch thread setting.
 pub fn matmul_gflops() -> f64 {
     let a = tch::Tensor::randn([512, 512], (tch::Kind::Float, tch::Device::Cpu));
@@ -276,16 +302,14 @@ pub struct ToldZeroExtras {
 
 pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usize, extras: ToldZeroExtras, out: &Path) -> anyhow::Result<()> {
     let lightzero_py = extras.lightzero.map(lightzero_python).transpose()?;
-    use told_core::config::{Config, Resolved, Task};
     use told_core::world_model::WorldModel;
     tch::set_num_threads(1);
+    let gflops = matmul_gflops();
+    eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
     let mut rows = Vec::new();
     for name in ["puct", "gumbel"] {
         // The zero preset's search with a latent-128 model.
-        let set = [format!("search={name}"), format!("simulations={simulations}"), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
-        let cfg = Config::for_run("zero", &set, None)?;
-        let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
-        let scfg = Resolved::new(cfg.clone(), task)?.search();
+        let (cfg, scfg) = latent128(name, simulations, actions)?;
         let tree = bench_tree_ops(roots, simulations, actions, searches, scfg.kind);
         let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
         let obs = tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu));
@@ -299,15 +323,7 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
         // The same model frozen into plain Rust (what TOLD-ZERO searches with on the CPU).
         let frozen = told_core::inference::FrozenModel::new(&model);
         let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
-        let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
-        let t0 = Instant::now();
-        let ((), frozen_flops) = told_core::flops::counted(|| {
-            for _ in 0..searches {
-                let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
-            }
-        });
-        let frozen_s = t0.elapsed().as_secs_f64();
-        let with_frozen = (roots * simulations * searches) as f64 / frozen_s;
+        let (with_frozen, frozen_flops_per_s) = frozen_search_rate(&frozen, &zf, &scfg, searches);
         eprintln!(
             "{name:<6} {roots} roots x {simulations} sims, {actions} actions: tree ops alone {:>9.0} sims/s ({:>7.0} with tensor latents); with the latent-128 MLP model {:>6.0} sims/s frozen, {:>6.0} libtorch",
             tree.tree_only_sims_per_sec, tree.tree_sims_per_sec, with_frozen, with_model
@@ -318,15 +334,11 @@ pub fn told_zero(roots: usize, simulations: usize, actions: usize, searches: usi
             "tensor_latents_tree_ops_sims_per_s": tree.tree_sims_per_sec,
             "table_model_sims_per_s": tree.sims_per_sec,
             "frozen_mlp_model_sims_per_s": with_frozen,
-            "frozen_mlp_model_flops_per_sim": frozen_flops as f64 / (roots * simulations * searches) as f64,
-            "frozen_mlp_model_gflops": frozen_flops as f64 / frozen_s / 1e9,
+            "frozen_mlp_model_flops_per_sim": frozen_flops_per_s / with_frozen,
+            "frozen_mlp_model_gflops": frozen_flops_per_s / 1e9,
+            "frozen_mlp_model_fraction_of_matmul_rate": frozen_flops_per_s / (gflops * 1e9),
             "libtorch_mlp_model_sims_per_s": with_model,
         }));
-    }
-    let gflops = matmul_gflops();
-    eprintln!("512x512 fp32 matmul, 1 thread: {gflops:.1} GFLOP/s");
-    for row in &mut rows {
-        row["frozen_mlp_model_fraction_of_matmul_rate"] = json!(row["frozen_mlp_model_gflops"].as_f64().unwrap_or(f64::NAN) / gflops);
     }
     let agent = if extras.agent { told_zero_agent(actions, searches.clamp(5, 50), gflops)? } else { Value::Null };
     let mctx = if extras.mctx { mctx_side_by_side(roots, simulations, actions, searches, None)? } else { Value::Null };
@@ -382,13 +394,9 @@ fn export_mlp(mlp: &told_core::layers::Mlp, member: Option<i64>) -> anyhow::Resu
 /// exported to a JAX copy that does the same arithmetic per simulation. Ours is timed before
 /// and after mctx; the JAX copy's root priors and values are checked against ours.
 fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches: usize, python: Option<PathBuf>) -> anyhow::Result<Value> {
-    use told_core::config::{Config, Resolved, Task};
     use told_core::planner::mcts::SearchKind;
     use told_core::world_model::WorldModel;
-    let set = [format!("simulations={simulations}"), "search=gumbel".into(), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
-    let cfg = Config::for_run("zero", &set, None)?;
-    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
-    let gumbel_cfg = Resolved::new(cfg.clone(), task)?.search();
+    let (cfg, gumbel_cfg) = latent128("gumbel", simulations, actions)?;
     let SearchKind::Gumbel(g) = gumbel_cfg.kind else { bail!("the zero preset searches with Gumbel") };
     let puct_cfg = mcts::SearchConfig { kind: SearchKind::Puct, ..gumbel_cfg };
     tch::manual_seed(0);
@@ -406,14 +414,7 @@ fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches:
     let z = tch::no_grad(|| model.encode(&obs));
     let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
     let (prior, value) = frozen.prior_and_value(&zf);
-    let ours = |cfg: &mcts::SearchConfig| {
-        let _ = mcts::search_frozen(&frozen, &zf, cfg, None, None);
-        let t0 = Instant::now();
-        for _ in 0..searches {
-            let _ = mcts::search_frozen(&frozen, &zf, cfg, None, None);
-        }
-        (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64()
-    };
+    let ours = |cfg: &mcts::SearchConfig| frozen_search_rate(&frozen, &zf, cfg, searches).0;
     let before = (ours(&puct_cfg), ours(&gumbel_cfg));
     let mut nets = serde_json::Map::new();
     for (name, mlp) in [("dynamics", &model.dynamics), ("reward", &model.reward), ("pi", &model.pi)] {
@@ -428,13 +429,9 @@ fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches:
         "num_simulations": simulations, "searches": searches, "discount": gumbel_cfg.discount, "c1": puct_cfg.c1, "c2": puct_cfg.c2,
         "gumbel": {"max_considered": g.max_considered, "gumbel_scale": g.gumbel_scale, "value_scale": g.value_scale, "maxvisit_init": g.maxvisit_init},
     });
-    let script = std::env::temp_dir().join(format!("told-mctx-bench-{}.py", std::process::id()));
-    std::fs::write(&script, MCTX_BENCH)?;
+    let hint = "run scripts/bootstrap.sh (it installs jax and mctx), then eval \"$(scripts/bootstrap.sh --env)\"";
     let py = python.unwrap_or_else(told_envs::pyscript::project_python);
-    eprintln!("mctx (timing with {}) ...", py.display());
-    let answer = told_envs::pyscript::run_json(&py, &[], &script, &req, "mctx timer", "run scripts/bootstrap.sh (it installs jax and mctx), then eval \"$(scripts/bootstrap.sh --env)\"");
-    let _ = std::fs::remove_file(&script);
-    let answer = answer.map_err(anyhow::Error::msg)?;
+    let answer = run_carried_script(&py, "mctx-bench", MCTX_BENCH, &req, "mctx", hint)?;
     let after = (ours(&puct_cfg), ours(&gumbel_cfg));
     let rate = |k: &str| answer[k]["sims_per_s"].as_f64().unwrap_or(f64::NAN);
     eprintln!(
@@ -474,34 +471,18 @@ fn lightzero_python(python: Option<PathBuf>) -> anyhow::Result<PathBuf> {
 /// with a constant model, in its environment, between two timings of our frozen-model pUCT
 /// search and tree operations on the same roots, simulations and actions.
 fn lightzero_side_by_side(roots: usize, simulations: usize, actions: usize, searches: usize, python: PathBuf) -> anyhow::Result<Value> {
-    use told_core::config::{Config, Resolved, Task};
     use told_core::planner::mcts::SearchKind;
     use told_core::world_model::WorldModel;
-    let set = [format!("simulations={simulations}"), "search=puct".into(), "enc_dim=128".into(), "mlp_dim=128".into(), "latent_dim=128".into()];
-    let cfg = Config::for_run("zero", &set, None)?;
-    let task = Task { obs_dim: 4, action_dim: actions, discrete: true, episode_length: 500 };
-    let scfg = Resolved::new(cfg.clone(), task)?.search();
+    let (cfg, scfg) = latent128("puct", simulations, actions)?;
     let model = WorldModel::new(&cfg, 4, actions as i64, true, tch::Device::Cpu);
     let frozen = told_core::inference::FrozenModel::new(&model);
     let z = tch::no_grad(|| model.encode(&tch::Tensor::randn([roots as i64, 4], (tch::Kind::Float, tch::Device::Cpu))));
     let zf = Vec::<f32>::try_from(z.contiguous().view([-1]))?;
-    let ours = || {
-        let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
-        let t0 = Instant::now();
-        for _ in 0..searches {
-            let _ = mcts::search_frozen(&frozen, &zf, &scfg, None, None);
-        }
-        let model_sims = (roots * simulations * searches) as f64 / t0.elapsed().as_secs_f64();
-        (model_sims, bench_tree_ops(roots, simulations, actions, searches, SearchKind::Puct).tree_only_sims_per_sec)
-    };
+    let ours = || (frozen_search_rate(&frozen, &zf, &scfg, searches).0, bench_tree_ops(roots, simulations, actions, searches, SearchKind::Puct).tree_only_sims_per_sec);
     let before = ours();
-    let script = std::env::temp_dir().join(format!("told-lightzero-bench-{}.py", std::process::id()));
-    std::fs::write(&script, LIGHTZERO_BENCH)?;
-    eprintln!("LightZero (timing with {}) ...", python.display());
     let req = json!({"roots": roots, "simulations": simulations, "actions": actions, "searches": searches, "discount": scfg.discount});
-    let answer = told_envs::pyscript::run_json(&python, &[], &script, &req, "LightZero timer", "run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\"");
-    let _ = std::fs::remove_file(&script);
-    let answer = answer.map_err(anyhow::Error::msg)?;
+    let hint = "run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\"";
+    let answer = run_carried_script(&python, "lightzero-bench", LIGHTZERO_BENCH, &req, "LightZero", hint)?;
     let after = ours();
     let lz = |k: &str| answer[k].as_f64().unwrap_or(f64::NAN);
     eprintln!(
@@ -535,18 +516,11 @@ fn told_zero_agent(actions: usize, n: usize, gflops: f64) -> anyhow::Result<Valu
         agent.observe(&Transition { obs: &obs, action: &a, reward: 1.0, next_obs: &next, terminated: t % 100 == 99, truncated: false })?;
         obs = next;
     }
-    let mut time = |f: &mut dyn FnMut(&mut ToldZero) -> anyhow::Result<()>| -> anyhow::Result<Timed> {
-        f(&mut agent)?;
-        let t0 = Instant::now();
-        let (out, flops) = told_core::flops::counted(|| (0..n).try_for_each(|_| f(&mut agent)));
-        out?;
-        Ok(Timed { s: t0.elapsed().as_secs_f64() / n as f64, flops: flops as f64 / n as f64 })
-    };
-    let update = time(&mut |a| a.update_once().map(|_| ()).map_err(Into::into))?;
+    let update = timed(n, &mut || agent.update_once().map(|_| ()).map_err(Into::into))?;
     let o = obs.clone();
-    let act = time(&mut |a| a.act(&[&o], &[false], false).map(|_| ()).map_err(Into::into))?;
+    let act = timed(n, &mut || agent.act(&[&o], &[false], false).map(|_| ()).map_err(Into::into))?;
     let roots: Vec<&[f32]> = vec![o.as_slice(); EVAL_ROOTS];
-    let eval = time(&mut |a| a.act(&roots, &[false; EVAL_ROOTS], true).map(|_| ()).map_err(Into::into))?;
+    let eval = timed(n, &mut || agent.act(&roots, &[false; EVAL_ROOTS], true).map(|_| ()).map_err(Into::into))?;
     eprintln!(
         "TOLD-ZERO, zero preset ({} simulations, batch {}): update {:>7.1} ms ({:.0}% of the matmul rate)  search step {:>6.2} ms ({:.0}%)  {EVAL_ROOTS}-root evaluation step {:>6.2} ms ({:.0}%)",
         cfg.simulations, cfg.batch_size, update.s * 1e3, 100.0 * update.fraction(gflops), act.s * 1e3, 100.0 * act.fraction(gflops), eval.s * 1e3, 100.0 * eval.fraction(gflops)

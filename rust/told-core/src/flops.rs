@@ -10,30 +10,45 @@
 //! decoding and the optimiser are left out, so a rate computed from it compares with the
 //! rate of a plain matmul (the machine's limit for this work) and understates the work done.
 //! Both the libtorch layers ([`crate::layers::Mlp`]) and the plain-Rust inference path
-//! ([`crate::inference`]) count. The counter is per thread and costs one addition a layer.
+//! ([`crate::inference`]) count. The counter is per thread and counts only inside [`counted`]:
+//! elsewhere (training, acting) a layer asks one thread-local flag and does nothing more.
 
 use std::cell::Cell;
 
 thread_local! {
     static COUNT: Cell<u64> = const { Cell::new(0) };
+    /// How many [`counted`] calls are running on this thread.
+    static ACTIVE: Cell<u32> = const { Cell::new(0) };
 }
 
-/// Adds `n` floating-point operations to this thread's count.
+/// Whether this thread is counting (inside [`counted`]).
+#[inline]
+pub fn active() -> bool {
+    ACTIVE.with(Cell::get) > 0
+}
+
+/// Adds `n` floating-point operations to this thread's count (when [`active`]).
 #[inline]
 pub fn add(n: u64) {
-    COUNT.with(|c| c.set(c.get().wrapping_add(n)));
-}
-
-/// The operations this thread has counted so far.
-pub fn total() -> u64 {
-    COUNT.with(Cell::get)
+    if active() {
+        COUNT.with(|c| c.set(c.get().wrapping_add(n)));
+    }
 }
 
 /// Runs `f` and returns its result with the operations counted on this thread while it ran.
 pub fn counted<T>(f: impl FnOnce() -> T) -> (T, u64) {
-    let before = total();
+    /// Ends the counting even when `f` unwinds.
+    struct Active;
+    impl Drop for Active {
+        fn drop(&mut self) {
+            ACTIVE.with(|a| a.set(a.get() - 1));
+        }
+    }
+    ACTIVE.with(|a| a.set(a.get() + 1));
+    let _active = Active;
+    let before = COUNT.with(Cell::get);
     let out = f();
-    (out, total().wrapping_sub(before))
+    (out, COUNT.with(Cell::get).wrapping_sub(before))
 }
 
 /// The operations of one dense layer `rows x inp -> rows x out` over `members` ensemble
@@ -68,6 +83,9 @@ mod tests {
         let m = WorldModel::new(&cfg, 3, 1, false, Device::Cpu);
         let obs = Tensor::randn([10, 3], (Kind::Float, Device::Cpu));
         let (_, fwd) = counted(|| tch::no_grad(|| m.encode(&obs)));
+        let before = COUNT.with(Cell::get);
+        let _ = m.encode(&obs);
+        assert_eq!(COUNT.with(Cell::get), before, "nothing is counted outside `counted`");
         assert_eq!(fwd, 2 * 10 * (3 * 128 + 128 * 64));
         // With gradients: the first layer's weight gradient (not its input's: observations
         // need none), the second layer's weight and input gradients.

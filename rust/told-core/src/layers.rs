@@ -220,10 +220,14 @@ impl Mlp {
                 (Some(_), 3) => b.baddbmm(&x, w, 1.0, 1.0),
                 _ => x.matmul(w) + b,
             };
-            let members = if self.members.is_some() { w.size()[0] } else { 1 };
-            let recorded = h.requires_grad();
-            let rows = x.size()[x.dim() - 2];
-            crate::flops::add(crate::flops::dense(rows as u64, s.inp as u64, s.out as u64, members as u64, recorded && w.requires_grad(), recorded && x.requires_grad()));
+            if crate::flops::active() {
+                // Rows times members: a 3-D input holds every member's rows; a 2-D one is
+                // broadcast to this parameter set's members.
+                let members = if self.members.is_some() && x.dim() == 2 { w.size()[0] } else { 1 };
+                let rows = x.numel() as i64 / s.inp;
+                let recorded = h.requires_grad();
+                crate::flops::add(crate::flops::dense(rows as u64, s.inp as u64, s.out as u64, members as u64, recorded && w.requires_grad(), recorded && x.requires_grad()));
+            }
             if s.normed {
                 if s.dropout > 0.0 {
                     h = dropout(&h, s.dropout, train);

@@ -161,13 +161,10 @@ impl WorldModel {
             let entropy = -(&probs * &log_probs).sum_dim_intlist(-1, true, Kind::Float);
             PiOut { mean, action, log_pi: log_probs, scaled_entropy: entropy.shallow_clone(), entropy, probs: Some(probs) }
         } else {
-            let chunks = out.chunk(2, -1);
-            let (mu, log_std) = (&chunks[0], math::log_std(&chunks[1], self.log_std_min, self.log_std_dif));
-            let eps = draws::randn_like("pi", mu);
+            let (mu, log_std, eps, sample) = self.gaussian_draw(&out);
             let log_g = math::gaussian_logprob(&eps, &log_std);
             let scaled_log_g = &log_g * self.action_dim as f64;
-            let sample = mu + &eps * log_std.exp();
-            let (mean, action, log_pi) = math::squash(mu, &sample, &log_g);
+            let (mean, action, log_pi) = math::squash(&mu, &sample, &log_g);
             // As TD-MPC2 writes it (the ratio is not detached there either).
             let entropy_scale = scaled_log_g / (&log_pi + 1e-8);
             let entropy = -&log_pi;
@@ -183,11 +180,17 @@ impl WorldModel {
         if self.discrete {
             return self.pi(z).action;
         }
-        let out = self.pi.forward(z, false);
+        self.gaussian_draw(&self.pi.forward(z, false)).3.tanh()
+    }
+
+    /// The continuous policy head's Gaussian from its output `[..., 2A]` and one draw from it:
+    /// `(mu, log_std, eps, mu + eps exp(log_std))`, before the tanh squash.
+    fn gaussian_draw(&self, out: &Tensor) -> (Tensor, Tensor, Tensor, Tensor) {
         let chunks = out.chunk(2, -1);
-        let (mu, log_std) = (&chunks[0], math::log_std(&chunks[1], self.log_std_min, self.log_std_dif));
-        let eps = draws::randn_like("pi", mu);
-        (mu + &eps * log_std.exp()).tanh()
+        let (mu, log_std) = (chunks[0].shallow_clone(), math::log_std(&chunks[1], self.log_std_min, self.log_std_dif));
+        let eps = draws::randn_like("pi", &mu);
+        let sample = &mu + &eps * log_std.exp();
+        (mu, log_std, eps, sample)
     }
 
     /// Discrete policies: pi(.|z) alone, `[..., A]` (what the search and the TD target need,

@@ -4,6 +4,7 @@ mod bench;
 mod regress;
 mod stream;
 mod sweep;
+mod verify;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -73,12 +74,19 @@ enum Command {
         /// Environment steps to train for.
         #[arg(long)]
         steps: u64,
-        /// Config preset (`told presets` lists them); `--set` overrides apply on top.
-        #[arg(long, default_value = "tdmpc2")]
-        preset: String,
+        /// Config preset (`told presets` lists them); `--set` overrides apply on top. Default:
+        /// `zero` (the CPU-sized TOLD-ZERO model) for told-zero and told, `tdmpc2` (TD-MPC2's
+        /// official 5M-parameter default) for tdmpc2 and random.
+        #[arg(long)]
+        preset: Option<String>,
         /// Override config keys, e.g. `--set mpc=false horizon=5` or `--set mpc=false --set horizon=5`.
         #[arg(long = "set", value_name = "KEY=VALUE", num_args = 1..)]
         set: Vec<String>,
+        /// Stop right after the evaluation at this env step (0, a multiple of --eval-every, or
+        /// --steps): the run's first evaluations exactly as the whole run of --steps makes them
+        /// (`told sweep --verify` uses it). run.json's status says where it stopped.
+        #[arg(long, value_name = "STEP")]
+        until: Option<u64>,
         /// Evaluate every this many env steps (the config key eval_every).
         #[arg(long)]
         eval_every: Option<u64>,
@@ -131,9 +139,27 @@ enum Command {
         /// Experiment spec files.
         #[arg(required = true)]
         specs: Vec<PathBuf>,
-        /// `full`: the spec's [run] table (the paper's settings); `quick`: with its [quick] table on top.
-        #[arg(long, value_enum, default_value_t = sweep::Profile::Full)]
-        profile: sweep::Profile,
+        /// `full`: the spec's [run] table (the paper's settings; the default); `quick`: with its
+        /// [quick] table on top (the committed CPU-sized runs; the default of --verify); `fresh`:
+        /// with its [fresh] table on top of those (a from-scratch reproduction into runs/fresh/).
+        #[arg(long, value_enum)]
+        profile: Option<sweep::Profile>,
+        /// Rerun the first --evals evaluations of every run the specs point at with this build,
+        /// one thread, and compare them with the run's eval.csv exactly: per run, reproduced,
+        /// differs from step S, or cannot be checked (and why). Writes results/verify/<spec>.json
+        /// (see --verify-out). A changed number is reported, not a failure.
+        #[arg(long)]
+        verify: bool,
+        /// With --verify: the evaluations to compare a run (the first one is at step 0).
+        #[arg(long, default_value_t = 2, requires = "verify", value_parser = parse_at_least_one)]
+        evals: usize,
+        /// With --verify: only the first N runs of each spec that can be checked.
+        #[arg(long, value_name = "N", requires = "verify", value_parser = parse_at_least_one)]
+        sample: Option<usize>,
+        /// With --verify: where the verdicts go, one <spec>.json a spec (default results/verify
+        /// under --profile quick, nowhere otherwise).
+        #[arg(long, value_name = "DIR", requires = "verify")]
+        verify_out: Option<PathBuf>,
         /// Runs at a time on the local pool (default: the machine's cores).
         #[arg(long, allow_negative_numbers = true, value_parser = parse_at_least_one)]
         jobs: Option<usize>,
@@ -355,6 +381,15 @@ impl Algo {
     }
 }
 
+/// The preset `told train` uses when none is given: the CPU-sized TOLD-ZERO model for the
+/// discrete-action TOLD algorithms, TD-MPC2's official default otherwise.
+pub fn default_preset(algo: &str) -> &'static str {
+    match algo {
+        "told-zero" | "told" => "zero",
+        _ => "tdmpc2",
+    }
+}
+
 /// The config a run of `steps` env steps trains with: the preset, the eval cadence of
 /// `--eval-every` / `--eval-episodes`, the `--set` overrides, and what the length resolves
 /// (the one place `told train`, `told sweep` and `told regress` make it).
@@ -394,9 +429,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Envs { native } => list_envs(native),
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
-        Command::Train { algo, env, seed, steps, preset, set, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, env_opts } => {
+        Command::Train { algo, env, seed, steps, preset, set, until, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, env_opts } => {
             let rerun = stream::Target::from_args(rerun, rerun_connect)?;
+            let preset = preset.unwrap_or_else(|| default_preset(algo.name()).to_string());
             let cfg = run_config(&preset, eval_every, eval_episodes, &set, steps)?;
+            if let Some(u) = until {
+                if u > steps || (u != steps && !u.is_multiple_of(cfg.eval_every)) {
+                    bail!(
+                        "--until {u} is not an evaluation step of this run: use 0, a multiple of eval_every ({}) or --steps ({steps})",
+                        cfg.eval_every
+                    );
+                }
+                if resume {
+                    bail!("--until cannot be combined with --resume: it reruns a run's first evaluations into a new folder");
+                }
+            }
             if threads < 1 {
                 bail!("--threads must be at least 1");
             }
@@ -408,11 +455,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 bail!("--checkpoint-minutes must be a number of minutes >= 0 (0: no wall-time checkpoints), got {checkpoint_minutes}");
             }
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
-            let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes };
+            let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes, until };
             train_cmd(&run, &out, &how, quiet, rerun.as_ref())
         }
-        Command::Sweep { specs, profile, jobs, ray, dry_run, status, rerun, rerun_connect } => {
+        Command::Sweep { specs, profile, verify, evals, sample, verify_out, jobs, ray, dry_run, status, rerun, rerun_connect } => {
             let rerun = stream::Target::from_args(rerun.then(|| PathBuf::from("run.rrd")), rerun_connect)?;
+            if verify {
+                if status || dry_run || ray.is_some() || rerun.is_some() {
+                    bail!("--verify reruns on the local pool and streams nothing: drop --status, --dry-run, --ray and --rerun");
+                }
+                let profile = profile.unwrap_or(sweep::Profile::Quick);
+                let out = verify_out.or_else(|| (profile == sweep::Profile::Quick).then(|| PathBuf::from("results/verify")));
+                let opts = verify::VerifyOptions { evals, jobs: jobs.unwrap_or_else(cores), sample, out: out.as_deref() };
+                return verify::verify_cmd(&specs, profile, &opts);
+            }
+            let profile = profile.unwrap_or(sweep::Profile::Full);
             if status {
                 return sweep::status_cmd(&specs, profile);
             }
@@ -560,6 +617,8 @@ struct Resume {
     extend: bool,
     previous_checkpoint: bool,
     checkpoint_minutes: f64,
+    /// `--until`: stop after the evaluation at this env step.
+    until: Option<u64>,
 }
 
 /// Set by SIGINT / SIGTERM: the training loop stops at the next episode end, checkpointed.
@@ -666,7 +725,7 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
     });
     let id = identity(run);
     if !quiet {
-        eprintln!("{} on {} (seed {}), {} env steps -> {}", agent.name(), run.env, run.seed, run.steps, out.display());
+        eprintln!("{} on {} (seed {}), preset {}, {} env steps -> {}", agent.name(), run.env, run.seed, run.preset, run.steps, out.display());
         if !described.is_null() {
             eprintln!("derived: {}  params: {}", described["derived"], described["num_params"]);
         }
@@ -712,12 +771,14 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
         checkpoint_minutes: how.checkpoint_minutes,
         identity: id,
         stop: Some(&STOP),
+        until: how.until,
         ..TrainOptions::new(run.steps, run.cfg.eval_every, run.cfg.eval_episodes, run.seed, run.cfg.checkpoint_every)
     };
     let mut progress = Progress::new(format!("{} {} seed {}", agent.name(), run.env, run.seed), run.steps, quiet);
     let result = train(agent.as_mut(), env.as_mut(), &mut eval_envs, &opts, state.clone(), &mut writer, &mut progress);
     writer.set("peak_rss_mib", json!(told_core::results::peak_rss_mib()))?;
     let status = match &result {
+        Ok(_) if how.until.is_some_and(|u| u < run.steps) => format!("stopped at {} (--until)", how.until.unwrap_or(0)),
         Ok(_) => "complete".to_string(),
         Err(told_core::Error::Interrupted { .. }) => "interrupted".to_string(),
         Err(e) => format!("failed: {e}"),

@@ -21,7 +21,9 @@ use told_core::config::Config;
 use crate::stream::Target;
 
 /// Run parameters: the spec's `[run]` table (the paper's settings, `--profile full`), with the
-/// `[quick]` table's keys on top for `--profile quick`.
+/// `[quick]` table's keys on top for `--profile quick` (the committed CPU-sized runs), and the
+/// `[fresh]` table's on top of those for `--profile fresh` (the from-scratch reproduction of
+/// `run_ablations.sh --quick`: its own `out`, default `runs/fresh/<spec>`, outside results/).
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Params {
@@ -80,9 +82,12 @@ pub struct Setting {
     #[serde(default)]
     pub quick_set: Vec<String>,
     /// `false`: not run under `--profile quick` (to keep it CPU-sized; its folder name stays
-    /// the same, and the report says which claims could not be checked).
+    /// the same, and the report says which claims could not be checked), nor under fresh.
     #[serde(default = "yes")]
     pub quick: bool,
+    /// `false`: not run under `--profile fresh` (the reproduction's time budget).
+    #[serde(default = "yes")]
+    pub fresh: bool,
 }
 
 fn yes() -> bool {
@@ -103,6 +108,10 @@ pub struct Spec {
     pub description: String,
     pub run: Params,
     pub quick: Option<Params>,
+    pub fresh: Option<Params>,
+    /// The seeds the spec's settings were chosen on, and what was chosen: verdicts on them are
+    /// not findings (the report marks them).
+    pub tuning: Option<Tuning>,
     #[serde(default)]
     pub settings: Vec<Setting>,
     pub plot: Option<toml::Value>,
@@ -110,17 +119,32 @@ pub struct Spec {
     pub claims: Vec<toml::Value>,
 }
 
-/// `full` (the spec's `[run]`) or `quick` (`[run]` with `[quick]` on top).
+/// A spec's `[tuning]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+pub struct Tuning {
+    /// The seeds any of the spec's settings were chosen on (empty: none was tuned).
+    pub seeds: Vec<u64>,
+    /// What was chosen on them.
+    #[serde(default)]
+    pub what: String,
+}
+
+/// `full` (the spec's `[run]`), `quick` (`[run]` with `[quick]` on top: the committed runs) or
+/// `fresh` (`quick` with `[fresh]` on top: a reproduction from scratch, outside results/).
 #[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
     Quick,
+    Fresh,
     Full,
 }
 
 impl Profile {
-    fn name(self) -> &'static str {
+    pub fn name(self) -> &'static str {
         match self {
             Profile::Quick => "quick",
+            Profile::Fresh => "fresh",
             Profile::Full => "full",
         }
     }
@@ -132,7 +156,7 @@ impl Profile {
 pub fn read_spec(path: &Path) -> anyhow::Result<Spec> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let spec: Spec = toml::from_str(&text).with_context(|| format!("{} is not a valid experiment spec (see benchmarks/README.md)", path.display()))?;
-    for profile in [Profile::Full, Profile::Quick] {
+    for profile in [Profile::Full, Profile::Quick, Profile::Fresh] {
         jobs(&spec, profile).with_context(|| format!("{} (--profile {})", path.display(), profile.name()))?;
     }
     Ok(spec)
@@ -267,24 +291,34 @@ pub struct Naming {
 
 /// Every job of `spec` under `profile` with its [`Naming`], the skipped settings' included.
 pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Naming)>> {
-    let p = match (profile, &spec.quick) {
-        (Profile::Quick, Some(q)) => spec.run.over(q),
-        _ => spec.run.clone(),
+    let quick = || spec.quick.as_ref().map_or_else(|| spec.run.clone(), |q| spec.run.over(q));
+    let p = match profile {
+        Profile::Full => spec.run.clone(),
+        Profile::Quick => quick(),
+        Profile::Fresh => {
+            // The committed runs' folder and note are theirs, not the reproduction's.
+            let base = Params { out: None, note: None, ..quick() };
+            spec.fresh.as_ref().map_or_else(|| base.clone(), |f| base.over(f))
+        }
     };
     let need = |what: &str| format!("spec {}: [run] needs `{what}`", spec.name);
     let algos = p.algos.clone().context(need("algos"))?;
     let tasks = p.tasks.clone().context(need("tasks"))?;
     let seeds = p.seeds.clone().context(need("seeds"))?;
     let steps = p.steps.context(need("steps"))?;
-    let preset = p.preset.clone().unwrap_or_else(|| "tdmpc2".into());
-    Config::preset(&preset).with_context(|| format!("spec {}", spec.name))?;
+    // No preset: what `told train` uses for the algorithm.
+    let preset_of = |algo: &str| p.preset.clone().unwrap_or_else(|| crate::default_preset(algo).into());
     for algo in &algos {
+        Config::preset(&preset_of(algo)).with_context(|| format!("spec {}", spec.name))?;
         for task in &tasks {
             check_algo_and_task(algo, task).with_context(|| format!("spec {}", spec.name))?;
         }
     }
-    let out = PathBuf::from(p.out.clone().unwrap_or_else(|| format!("results/{}/{}", profile.name(), spec.name)));
-    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true }];
+    let out = PathBuf::from(p.out.clone().unwrap_or_else(|| match profile {
+        Profile::Fresh => format!("runs/fresh/{}", spec.name),
+        _ => format!("results/{}/{}", profile.name(), spec.name),
+    }));
+    let default = [Setting { name: "default".into(), set: vec![], label: None, quick_set: vec![], quick: true, fresh: true }];
     let settings: &[Setting] = if spec.settings.is_empty() { &default } else { &spec.settings };
     let mut names = std::collections::BTreeSet::new();
     let mut out_jobs = Vec::new();
@@ -305,7 +339,11 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                 if !names.insert(variant.clone()) {
                     bail!("spec {}: two settings make the variant folder '{variant}'", spec.name);
                 }
-                let skipped = profile == Profile::Quick && !s.quick;
+                let skipped = match profile {
+                    Profile::Full => false,
+                    Profile::Quick => !s.quick,
+                    Profile::Fresh => !s.quick || !s.fresh,
+                };
                 let variant_label = match s.label.as_deref().filter(|l| !l.is_empty()) {
                     _ if s.name == "default" && algos.len() == 1 => algo.clone(),
                     Some(l) => l.to_string(),
@@ -315,7 +353,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                 let naming = Naming { variant: variant.clone(), setting: s.name.clone(), variant_label, skipped };
                 let mut set = p.set.clone().unwrap_or_default();
                 set.extend(s.set.iter().cloned());
-                if profile == Profile::Quick && !skipped {
+                if profile != Profile::Full && !skipped {
                     set.extend(s.quick_set.iter().cloned());
                 }
                 if skipped {
@@ -330,7 +368,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                         task: task.clone(),
                         seed,
                         steps,
-                        preset: preset.clone(),
+                        preset: preset_of(algo),
                         set: set.clone(),
                         eval_every: p.eval_every,
                         eval_episodes: p.eval_episodes,
@@ -481,26 +519,48 @@ fn finished(job: &Job) -> bool {
 }
 
 fn run_local(told: &Path, todo: &[(Job, bool)], parallel: usize, rerun: Option<&Target>) -> Vec<Outcome> {
-    let mut queue = todo.iter();
-    let mut running: Vec<(Child, &Job, Instant)> = Vec::new();
-    let mut outcomes = Vec::new();
+    let procs: Vec<Proc> = todo.iter().map(|(job, resume)| Proc { label: job.label.clone(), args: argv(job, *resume, rerun), log: log_path(job), note: if *resume { " (resuming)" } else { "" } }).collect();
     let total = todo.len();
+    let mut outcomes = Vec::new();
+    pool(told, &procs, parallel, |i, exited_ok, secs| {
+        let job = &todo[i].0;
+        let ok = exited_ok && finished(job);
+        outcomes.push(Outcome { job: job.clone(), ok, log: log_path(job) });
+        let what = if ok { "done  " } else { "FAILED" };
+        eprintln!("[{}/{total}] {what} {} ({secs:.0} s){}", outcomes.len(), job.label, if ok { String::new() } else { format!(", see {}", log_path(job).display()) });
+    });
+    outcomes
+}
+
+/// One process of a [`pool`]: `told` with `args`, its stdout and stderr appended to `log`.
+pub struct Proc {
+    pub label: String,
+    pub args: Vec<String>,
+    pub log: PathBuf,
+    /// Said after the label when it starts.
+    pub note: &'static str,
+}
+
+/// Runs the processes, `parallel` at a time, in order; `ended(index, exited with 0, seconds)`
+/// as each one ends (a process that cannot start ends at once, unsuccessfully).
+pub fn pool(told: &Path, procs: &[Proc], parallel: usize, mut ended: impl FnMut(usize, bool, f64)) {
+    let mut queue = procs.iter().enumerate();
+    let mut running: Vec<(Child, usize, Instant)> = Vec::new();
     loop {
-        while running.len() < parallel {
-            let Some((job, resume)) = queue.next() else { break };
-            let log = log_path(job);
-            let spawned = std::fs::OpenOptions::new().create(true).append(true).open(&log).and_then(|f| {
+        while running.len() < parallel.max(1) {
+            let Some((i, p)) = queue.next() else { break };
+            let spawned = std::fs::OpenOptions::new().create(true).append(true).open(&p.log).and_then(|f| {
                 let err = f.try_clone()?;
-                Command::new(told).args(argv(job, *resume, rerun)).stdin(Stdio::null()).stdout(f).stderr(err).spawn()
+                Command::new(told).args(&p.args).stdin(Stdio::null()).stdout(f).stderr(err).spawn()
             });
             match spawned {
                 Ok(child) => {
-                    eprintln!("    start {}{}", job.label, if *resume { " (resuming)" } else { "" });
-                    running.push((child, job, Instant::now()));
+                    eprintln!("    start {}{}", p.label, p.note);
+                    running.push((child, i, Instant::now()));
                 }
                 Err(e) => {
-                    eprintln!("    FAILED to start {}: {e}", job.label);
-                    outcomes.push(Outcome { job: job.clone(), ok: false, log });
+                    eprintln!("    FAILED to start {}: {e}", p.label);
+                    ended(i, false, 0.0);
                 }
             }
         }
@@ -508,22 +568,17 @@ fn run_local(told: &Path, todo: &[(Job, bool)], parallel: usize, rerun: Option<&
             break;
         }
         std::thread::sleep(Duration::from_millis(200));
-        let mut i = 0;
-        while i < running.len() {
-            match running[i].0.try_wait() {
-                Ok(None) => i += 1,
+        let mut k = 0;
+        while k < running.len() {
+            match running[k].0.try_wait() {
+                Ok(None) => k += 1,
                 status => {
-                    let (_, job, t0) = running.swap_remove(i);
-                    let ok = matches!(status, Ok(Some(s)) if s.success()) && finished(job);
-                    let secs = t0.elapsed().as_secs_f64();
-                    outcomes.push(Outcome { job: job.clone(), ok, log: log_path(job) });
-                    let what = if ok { "done  " } else { "FAILED" };
-                    eprintln!("[{}/{total}] {what} {} ({secs:.0} s){}", outcomes.len(), job.label, if ok { String::new() } else { format!(", see {}", log_path(job).display()) });
+                    let (_, i, t0) = running.swap_remove(k);
+                    ended(i, matches!(status, Ok(Some(s)) if s.success()), t0.elapsed().as_secs_f64());
                 }
             }
         }
     }
-    outcomes
 }
 
 /// The Ray driver: one task (1 CPU) a run, each running `told train` in the submitting
@@ -603,7 +658,8 @@ fn status_lines(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<Value>> {
     let mut lines = Vec::new();
     for (job, n) in named_jobs(spec, profile)? {
         let mut line = if n.skipped {
-            let why = format!("not run under --profile {}: its setting '{}' has quick = false", profile.name(), n.setting);
+            let key = if profile == Profile::Fresh && spec.settings.iter().any(|s| s.name == n.setting && s.quick) { "fresh" } else { "quick" };
+            let why = format!("not run under --profile {}: its setting '{}' has {key} = false", profile.name(), n.setting);
             json!({"label": job.label, "dir": job.dir, "state": "skipped", "why": why})
         } else {
             status_of(&job)
@@ -692,6 +748,14 @@ anything = "goes"
         assert_eq!(quick[3].dir, PathBuf::from("results/x/no_mppi/seed_1"));
         assert_eq!(quick[3].set, ["horizon=3", "mpc=false", "utd=2"]);
         assert_eq!(full[9].set, ["horizon=3", "mpc=false"]);
+        // fresh: quick's settings with [fresh] on top, its own folder outside results/.
+        let mut spec = spec;
+        spec.fresh = Some(Params { seeds: Some(vec![100]), steps: Some(500), ..Params::default() });
+        let fresh = jobs(&spec, Profile::Fresh).unwrap();
+        assert_eq!(fresh.len(), 2, "one seed of the two quick settings");
+        assert_eq!(fresh[1].dir, PathBuf::from("runs/fresh/demo/no_mppi/seed_100"));
+        assert_eq!((fresh[1].steps, fresh[1].preset.as_str()), (500, "cpu"));
+        assert_eq!(fresh[1].set, quick[3].set);
         let args = quick[0].train_args(true).join(" ");
         assert!(args.contains("--set horizon=3 --set mpc=true") && args.ends_with("--quiet --resume"), "{args}");
     }
@@ -707,7 +771,8 @@ anything = "goes"
                 continue;
             }
             let spec = read_spec(&path).unwrap();
-            for profile in [Profile::Quick, Profile::Full] {
+            assert!(spec.fresh.is_some() && spec.tuning.is_some(), "{name}: every figure's spec says how --quick reproduces it and which seeds tuned it");
+            for profile in [Profile::Quick, Profile::Fresh, Profile::Full] {
                 assert!(!jobs(&spec, profile).unwrap_or_else(|e| panic!("{name}: {e:#}")).is_empty(), "{name}");
             }
             n += 1;

@@ -352,3 +352,18 @@ fn bench_mctx_copy_computes_our_model() {
     assert!(m["ours_frozen_sims_per_s"]["gumbel"][0].as_f64().unwrap() > 0.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Without --preset, told-zero (and bare TOLD) train the CPU-sized TOLD-ZERO preset, not
+/// TD-MPC2's 5M-parameter default, and the first line says which preset it is.
+#[test]
+fn told_zero_without_a_preset_uses_the_zero_preset() {
+    let out = tmp("default-preset");
+    let o = told(&["train", "--algo", "told-zero", "--env", "CartPole-v1", "--steps", "10", "--eval-every", "10", "--eval-episodes", "1", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let first = stderr(&o).lines().next().unwrap_or_default().to_string();
+    assert!(first.contains("preset zero"), "{first}");
+    let head: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(head["config"]["preset"], "zero");
+    assert_eq!(head["config"]["agent"]["gumbel_value_scale"], 0.02);
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -248,3 +248,67 @@ fn a_folder_without_a_checkpoint_starts_over_with_resume() {
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }
+
+/// `--until S` stops after the evaluation at S with the rows the whole run has up to S (the run's
+/// length still decides its schedules), says so in run.json, and refuses a step that is not an
+/// evaluation's.
+#[test]
+fn until_stops_after_an_evaluation_with_the_whole_runs_rows() {
+    let (whole, cut) = (tmp("until-whole"), tmp("until-cut"));
+    ok(told(&train_args(&whole, 3, 600, &[])));
+    ok(told(&train_args(&cut, 3, 600, &["--until", "400"])));
+    let (w, _) = computed(&whole);
+    let (c, _) = computed(&cut);
+    assert_eq!(c.len(), 4, "header and the rows at 0, 200, 400: {c:?}");
+    assert_eq!(c[..], w[..4]);
+    assert_eq!(head(&cut)["status"], "stopped at 400 (--until)");
+    let bad = told(&train_args(&tmp("until-bad"), 3, 600, &["--until", "300"]));
+    assert!(!bad.status.success() && stderr(&bad).contains("--until 300 is not an evaluation step"), "{}", stderr(&bad));
+    for d in [whole, cut] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+/// `told sweep --verify` on a spec's runs: an untouched run is reproduced, a run whose committed
+/// second row was changed differs from that step, a run never made cannot be checked; the
+/// verdicts are written per spec. A changed number is not a failure of the command.
+#[test]
+fn verify_tells_reproduced_from_changed_and_unchecked_runs() {
+    let dir = tmp("verify");
+    std::fs::create_dir_all(&dir).unwrap();
+    let runs = dir.join("runs");
+    let set: Vec<String> = TINY.iter().map(|s| format!("\"{s}\"")).collect();
+    let spec_text = |seeds: &str| {
+        format!(
+            "name = \"tiny\"\n[run]\nalgos = [\"tdmpc2\"]\ntasks = [\"Pendulum-v1\"]\npreset = \"1\"\nseeds = [{seeds}]\nsteps = 400\neval_every = 200\neval_episodes = 2\nset = [{}]\nout = \"{}\"\n",
+            set.join(", "),
+            runs.display()
+        )
+    };
+    let spec = dir.join("tiny.toml");
+    std::fs::write(&spec, spec_text("0, 1")).unwrap();
+    let sp = spec.display().to_string();
+    ok(told(&["sweep".into(), sp.clone(), "--profile".into(), "full".into(), "--jobs".into(), "2".into()]));
+    // The committed second row of seed 1, one digit changed.
+    let csv_path = runs.join("default/seed_1/eval.csv");
+    let csv = std::fs::read_to_string(&csv_path).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
+    f[1] = format!("{}", f[1].parse::<f64>().unwrap() + 0.5);
+    lines[2] = f.join(",");
+    std::fs::write(&csv_path, lines.join("\n") + "\n").unwrap();
+    std::fs::write(&spec, spec_text("0, 1, 2")).unwrap();
+    let out = dir.join("verdicts");
+    let o = ok(told(&["sweep".into(), "--verify".into(), sp, "--profile".into(), "full".into(), "--verify-out".into(), out.display().to_string()]));
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    let line = |seed: u32| table.lines().find(|l| l.contains(&format!("tiny/default/seed_{seed}"))).unwrap_or_else(|| panic!("seed {seed}: {table}")).to_string();
+    assert!(line(0).starts_with("reproduced") && line(0).contains("steps 0, 200 identical"), "{table}");
+    assert!(line(1).starts_with("differs from step 200") && line(1).contains("committed"), "{table}");
+    assert!(line(2).starts_with("cannot be checked") && line(2).contains("no run.json"), "{table}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("tiny.json")).unwrap()).unwrap();
+    let status: Vec<&str> = doc["runs"].as_array().unwrap().iter().map(|r| r["status"].as_str().unwrap()).collect();
+    assert_eq!(status, ["reproduced", "differs", "cannot be checked"]);
+    assert_eq!(doc["runs"][1]["step"], 200);
+    assert_eq!(doc["k"], 2);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

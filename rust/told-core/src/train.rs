@@ -48,12 +48,16 @@ pub struct TrainOptions {
     pub identity: Value,
     /// Set to ask the loop to stop at the next episode end (checkpointed).
     pub stop: Option<&'static AtomicBool>,
+    /// Stop right after the evaluation at this env step (`told train --until`): the run's first
+    /// evaluations exactly as the whole run makes them (the length, and all it schedules, is
+    /// still `steps`). `None`: run to `steps`.
+    pub until: Option<u64>,
 }
 
 impl TrainOptions {
     /// Options with no wall-time checkpoints, no identity and no stop flag.
     pub fn new(steps: u64, eval_every: u64, eval_episodes: usize, seed: u64, checkpoint_every: u64) -> Self {
-        TrainOptions { steps, eval_every, eval_episodes, seed, checkpoint_every, checkpoint_minutes: 0.0, identity: Value::Null, stop: None }
+        TrainOptions { steps, eval_every, eval_episodes, seed, checkpoint_every, checkpoint_minutes: 0.0, identity: Value::Null, stop: None, until: None }
     }
 }
 
@@ -238,6 +242,10 @@ pub fn train(
         eval_at(agent, 0, &mut state, writer, progress, &mut times)?;
         save(agent, &state, &mut times, &mut schedule)?;
     }
+    if opts.until == Some(state.step) {
+        progress.finish(state.step);
+        return Ok(evals.rows);
+    }
     if stop_requested() {
         return Err(crate::Error::Interrupted { step: state.step });
     }
@@ -264,6 +272,10 @@ pub fn train(
         }
         if step.is_multiple_of(opts.eval_every) || step == opts.steps {
             eval_at(agent, step, &mut state, writer, progress, &mut times)?;
+            if opts.until == Some(step) {
+                progress.finish(step);
+                return Ok(evals.rows);
+            }
         }
         let stopping = stop_requested();
         if stopping && !episode_end && !told_stop {

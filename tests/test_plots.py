@@ -106,6 +106,7 @@ variants = ["flat", "fast", "slow"]
 claim = "fast and slow end alike"
 test = "similar"
 variants = ["fast", "slow"]
+margin = 20
 [[claims]]
 claim = "flat stays below 100"
 test = "below"
@@ -135,6 +136,7 @@ claim = "big and fast end alike, and so do fast and slow"
 test = "similar"
 variants = ["big", "fast"]
 also = [["fast", "slow"]]
+margin = 20
 [[claims]]
 claim = "big reaches 1"
 test = "reaches"
@@ -230,10 +232,14 @@ def test_a_told_too_old_to_name_the_variants_is_refused(demo, tmp_path):
 def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
     write_run(tmp_path / "v" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
     write_run(tmp_path / "v" / "seed_1", 1, [0, 500], [5, 6], status="running")
+    write_run(tmp_path / "v" / "seed_2", 2, [0, 500], [7, 8])
     v = runs.load_variant(tmp_path / "v")
     np.testing.assert_array_equal(v.steps, [0, 500])
-    np.testing.assert_allclose(v.mean(), [3, 4])
-    assert (v.n, v.complete) == (2, 1)
+    np.testing.assert_allclose(v.mean(), [4, 5])
+    assert (v.seeds, v.complete) == ([0, 2], 2), "the running seed_1 is left out"
+    assert [k for _, k, _ in v.left_out] == ["incomplete"]
+    v = runs.load_variant(tmp_path / "v", complete_only=False)
+    assert (v.seeds, v.complete) == ([0, 1, 2], 2)
 
 
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():
@@ -311,9 +317,9 @@ def test_claim_verdicts(demo):
 
 def test_similar_and_min_steps(demo):
     root, spec = demo
-    same = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "fast"]}, spec, root)
-    assert same.holds == "holds" and "overlap" in same.text
-    short = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "slow"], "min_steps": 40_000}, spec, root)
+    same = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "fast"], "margin": 5}, spec, root)
+    assert same.holds == "holds" and "difference 0.0 [" in same.text and "inside ±5" in same.text
+    short = claims.check_claim({"claim": "x", "test": "similar", "variants": ["fast", "slow"], "margin": 5, "min_steps": 40_000}, spec, root)
     assert short.holds == "inconclusive" and "40,000" in short.text
     with pytest.raises(ValueError, match="unknown claim test 'nope'"):
         claims.check_claim({"claim": "x", "test": "nope", "variants": ["fast"]}, spec, root)
@@ -354,5 +360,5 @@ def test_main_writes_every_figure_and_the_report(demo, monkeypatch):
     assert "| [7](figs/fig7.png) | fast reaches 195 by 300 () |" in report
     assert "**does not hold**" in report and "**not run**" in report
     assert "| [beyond_demo](figs/beyond_demo.png) | learns Acrobot |" in report
-    assert "| fast learner | 3 (3) | 1,000 |" in report
+    assert "| fast learner | 0-2 | — | 1,000 |" in report
     assert report.rstrip().endswith("42 minutes")

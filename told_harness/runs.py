@@ -10,7 +10,12 @@ driven from Python through the extension's ``RunWriter``):
 
 A spec's runs are ``<out>/<variant>/seed_<N>``; which variants a spec has, their folders,
 labels and states are ``told sweep SPEC --status``'s (rust/told-cli/src/sweep.rs names them),
-read by :func:`sweep_status`, never computed here.
+read by :func:`sweep_status`, never computed here. Only complete runs of the spec's seeds are
+read (the others are counted, :attr:`Spec.left_out`); final performance is averaged over a window
+of evaluations every compared run has (:func:`common_window`).
+
+``told sweep --verify`` writes ``results/verify/<spec name>.json`` (read by
+:func:`read_verification`).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .stats import FINAL_EVALS
+from .stats import Window, final_window
 
 #: The columns of ``eval.csv``, in order.
 EVAL_COLUMNS = ("step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s")
@@ -126,40 +131,121 @@ class Variant:
     seeds: list[int]
     complete: int
     dir: Path | None = None
+    #: Per seed (in `seeds`' order): its run folder, its build (run.json's `git_revision`) and
+    #: its random seed steps (run.json's config.agent.seed_steps, else derived.seed_steps).
+    run_dirs: list[Path] = field(default_factory=list)
+    revisions: list[str] = field(default_factory=list)
+    seed_steps: list[float | None] = field(default_factory=list)
+    #: Run folders not read: (folder, "incomplete" | "outside", why).
+    left_out: list[tuple[str, str, str]] = field(default_factory=list)
+    #: The evaluation steps `final()` averages when given none (set by `load_runs` and
+    #: `extra_runs` to the window all of a figure's runs have); None: this variant's own window.
+    window: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return len(self.seeds)
 
-    def final(self) -> np.ndarray:
-        """Each seed's final performance: the mean of its last FINAL_EVALS evaluations."""
-        return self.returns[:, -FINAL_EVALS:].mean(axis=1)
+    @property
+    def max_seed_steps(self) -> float:
+        return max((s for s in self.seed_steps if s is not None), default=0.0)
+
+    def own_window(self, final_from: float | None = None) -> Window:
+        """The final window of this variant alone (see `stats.final_window`)."""
+        return final_window(self.steps, self.max_seed_steps, final_from)
+
+    def at(self, steps) -> np.ndarray:
+        """The returns (seeds x len(steps)) at these evaluation steps (all of them must be this
+        variant's)."""
+        idx = [int(np.nonzero(self.steps == s)[0][0]) for s in steps]
+        return self.returns[:, idx]
+
+    def final(self, steps=None) -> np.ndarray:
+        """Each seed's final performance: the mean of its evaluations at `steps` (default: the
+        window set on the variant, else its own: the last FINAL_EVALS evaluations after step 0
+        and the seed steps). Empty when the window is."""
+        if steps is None:
+            steps = self.window if self.window is not None else self.own_window().steps
+        if len(steps) == 0:
+            return np.empty(0)
+        return self.at(steps).mean(axis=1)
 
     def mean(self) -> np.ndarray:
         return self.returns.mean(axis=0)
 
 
-def load_variant(vdir: Path, name: str | None = None, label: str | None = None, exclude: frozenset[Path] = frozenset()) -> Variant | None:
+def _seed_steps(head: dict) -> float | None:
+    cfg = head.get("config") or {}
+    agent = cfg.get("agent") if isinstance(cfg.get("agent"), dict) else {}
+    for v in (agent.get("seed_steps"), (head.get("derived") or {}).get("seed_steps")):
+        if v is not None:
+            return float(v)
+    return None
+
+
+def _folder_seed(run: Path) -> int | None:
+    tail = run.name.split("_", 1)[1] if "_" in run.name else ""
+    return int(tail) if tail.isdigit() else None
+
+
+def load_variant(
+    vdir: Path,
+    name: str | None = None,
+    label: str | None = None,
+    exclude: frozenset[Path] = frozenset(),
+    seeds: list[int] | None = None,
+    complete_only: bool = True,
+    left_out: list[tuple[str, str, str]] | None = None,
+) -> Variant | None:
     """Reads `vdir/seed_*/eval.csv` (but the run folders in `exclude`); the curves are cut to the
-    evaluation steps all seeds have."""
+    evaluation steps all seeds have. Left out: runs whose run.json status is not "complete"
+    (unless not `complete_only`) and, when `seeds` is given, runs of other seeds; each is
+    appended to `left_out` (when given) and to the variant's, as (folder, "incomplete" or
+    "outside", why)."""
     runs = []
+    left_out = [] if left_out is None else left_out
+    first = len(left_out)
     complete = 0
-    for run in sorted(vdir.glob("seed_*"), key=lambda p: int(p.name.split("_")[1]) if p.name.split("_")[1].isdigit() else 0):
-        if not (run / "eval.csv").exists() or run.resolve() in exclude:
-            continue
-        rows = read_eval(run / "eval.csv")
-        if not rows:
+    for run in sorted(vdir.glob("seed_*"), key=lambda p: _folder_seed(p) or 0):
+        if run.resolve() in exclude or not ((run / "eval.csv").exists() or (run / "run.json").exists()):
             continue
         head = read_header(run)
-        complete += head.get("status") == "complete"
-        runs.append((int(head.get("seed", rows[0]["seed"])), {r["step"]: r["reward"] for r in rows}))
-    if not runs:
-        return None
-    common = sorted(set.intersection(*(set(r) for _, r in runs)))
-    if not common:
-        return None
-    returns = np.array([[r[s] for s in common] for _, r in runs])
-    return Variant(name or vdir.name, label or name or vdir.name, np.array(common), returns, [s for s, _ in runs], complete, vdir)
+        rows = read_eval(run / "eval.csv") if (run / "eval.csv").exists() else []
+        seed = head.get("seed", rows[0]["seed"] if rows else _folder_seed(run))
+        seed = int(seed) if seed is not None else None
+        if seeds is not None and seed not in seeds:
+            left_out.append((str(run), "outside", f"{run.name}: seed {seed} is not one of the spec's seeds ({', '.join(map(str, seeds))})"))
+            continue
+        status = head.get("status")
+        if complete_only and status != "complete":
+            left_out.append((str(run), "incomplete", f"{run.name}: status {status or 'unknown (no run.json)'}"))
+            continue
+        if not rows:
+            continue
+        complete += status == "complete"
+        runs.append((seed if seed is not None else int(rows[0]["seed"]), {r["step"]: r["reward"] for r in rows}, run, head))
+    v = None
+    if runs:
+        common = sorted(set.intersection(*(set(r) for _, r, _, _ in runs)))
+        if common:
+            returns = np.array([[r[s] for s in common] for _, r, _, _ in runs])
+            v = Variant(
+                name or vdir.name, label or name or vdir.name, np.array(common), returns, [s for s, *_ in runs], complete, vdir,
+                run_dirs=[d for _, _, d, _ in runs],
+                revisions=[str(h.get("git_revision") or "unknown") for *_, h in runs],
+                seed_steps=[_seed_steps(h) for *_, h in runs],
+                left_out=left_out[first:],
+            )
+    return v
+
+
+def common_window(variants: list[Variant], final_from: float | None = None) -> Window:
+    """The final window for comparing `variants`: among the evaluation steps all of them have,
+    after every run's seed steps (see `stats.final_window`)."""
+    if not variants:
+        return final_window([], None, final_from)
+    common = sorted(set.intersection(*(set(v.steps.tolist()) for v in variants)))
+    return final_window(common, max(v.max_seed_steps for v in variants), final_from, last=max(float(v.steps[-1]) for v in variants))
 
 
 # --------------------------------------------------------------------------------------------
@@ -182,22 +268,58 @@ class Spec:
     skipped: list[str] = field(default_factory=list)
     #: Run folders left out because they hold a run other than the spec's: (folder, why).
     excluded: list[tuple[str, str]] = field(default_factory=list)
+    #: The seeds the spec's settings were tuned on (its `[tuning]` table's `seeds`; None: the
+    #: spec does not say), and what was tuned (`what`).
+    tuning_seeds: list[int] | None = None
+    tuning_what: str = ""
+    #: Run folders not read: incomplete runs and seeds outside the spec's, (folder, kind, why).
+    left_out: list[tuple[str, str, str]] = field(default_factory=list)
+    #: The final window of the figure: the evaluations all its runs have (`load_runs`, and
+    #: `extra_runs` once the other harnesses' runs are read).
+    window: Window | None = None
 
     @property
     def slug(self) -> str:
         return f"fig{self.figure}" if self.figure else self.name
 
     @property
+    def final_from(self) -> float | None:
+        """`[plot]`'s `final_from`: the env step the final window starts at (None: the default)."""
+        v = self.plot.get("final_from")
+        return None if v is None else float(v)
+
+    @property
+    def seeds(self) -> list[int] | None:
+        """The seeds the spec runs under its profile."""
+        s = self.params.get("seeds")
+        return None if s is None else [int(x) for x in s]
+
+    @property
     def out(self) -> Path:
-        return Path(self.params.get("out") or f"results/{self.profile}/{self.name}")
+        default = f"runs/fresh/{self.name}" if self.profile == "fresh" else f"results/{self.profile}/{self.name}"
+        return Path(self.params.get("out") or default)
 
 
 def load_spec(path: Path, profile: str) -> Spec:
     raw = tomllib.loads(Path(path).read_text())
     params = dict(raw["run"])
-    if profile == "quick":
+    # quick: [run] with [quick] on top (the committed CPU-sized runs); fresh: [quick] with [fresh]
+    # on top (the from-scratch reproduction of `run_ablations.sh --quick`, outside results/).
+    if profile in ("quick", "fresh"):
         params.update(raw.get("quick", {}))
-    return Spec(Path(path), raw["name"], raw.get("figure"), raw.get("title", raw["name"]), params, raw.get("settings", []), raw.get("plot", {}), raw.get("claims", []), profile)
+    if profile == "fresh":
+        params.pop("out", None)
+        params.pop("note", None)
+        params.update(raw.get("fresh", {}))
+    spec = Spec(Path(path), raw["name"], raw.get("figure"), raw.get("title", raw["name"]), params, raw.get("settings", []), raw.get("plot", {}), raw.get("claims", []), profile)
+    tuning = raw.get("tuning")
+    if tuning is not None:
+        seeds = tuning.get("seeds", [])
+        if not isinstance(seeds, list) or not all(isinstance(x, int) for x in seeds):
+            raise ValueError(f"{path}: [tuning] seeds must be a list of integers, not {seeds!r}")
+        spec.tuning_seeds = list(seeds)
+        spec.tuning_what = str(tuning.get("what", ""))
+    return spec
 
 
 class ToldNotFound(RuntimeError):
@@ -263,14 +385,27 @@ def load_runs(spec: Spec, status: list[dict] | None = None, read_different: bool
     spec.skipped = skipped
     spec.excluded = [] if read_different else [(s["dir"], s["why"]) for s in status if s["state"] == "different"]
     exclude = frozenset(Path(d).resolve() for d, _ in spec.excluded)
-    spec.variants = [v for name, (label, vdir) in variants.items() if (v := load_variant(vdir, name, label, exclude))]
+    spec.left_out = []
+    spec.variants = [v for name, (label, vdir) in variants.items() if (v := load_variant(vdir, name, label, exclude, seeds=spec.seeds, left_out=spec.left_out))]
+    _set_window(spec, spec.variants)
     return spec
 
 
-def extra_runs(spec: Spec, root: Path = Path(".")) -> list[Variant]:
+def _set_window(spec: Spec, variants: list[Variant]) -> None:
+    spec.window = common_window(variants, spec.final_from)
+    for v in variants:
+        v.window = spec.window.steps
+
+
+def extra_runs(spec: Spec, root: Path = Path("."), left_out: list[tuple[str, str, str]] | None = None) -> list[Variant]:
     """The `[[plot.runs]]` of a spec: other run folders drawn beside ours (LightZero's SEZ, the
     adapter's runs), each `dir` a variant folder (`dir/seed_N/eval.csv`) or a folder of them;
-    missing ones are left out."""
+    missing ones are left out, and so are incomplete runs (appended to `left_out`). Any seeds
+    (theirs are not the spec's).
+
+    When there are any, sets the final window of the spec's variants and of these to the
+    evaluations all of them have (`spec.window`): a panel of their final returns then compares
+    them at equal env steps."""
     out = []
     for extra in spec.plot.get("runs", []):
         d = root / extra["dir"]
@@ -278,5 +413,59 @@ def extra_runs(spec: Spec, root: Path = Path(".")) -> list[Variant]:
             dirs = [(d, extra["label"])]
         else:
             dirs = [(p, f"{extra['label']}: {p.name}") for p in sorted(d.glob("*")) if p.is_dir() and any(p.glob("seed_*"))]
-        out += [v for p, label in dirs if (v := load_variant(p, p.name, label))]
+        out += [v for p, label in dirs if (v := load_variant(p, p.name, label, left_out=left_out))]
+    if out:
+        _set_window(spec, list(spec.variants) + out)
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# Verification (`told sweep --verify`)
+
+#: A verified run's status.
+VERIFY_STATUSES = ("reproduced", "differs", "cannot be checked")
+
+
+@dataclass
+class Verification:
+    """`results/verify/<spec>.json`: the build `revision` reran the first `k` evaluations of each
+    run (`runs`: dicts with `dir`, `status` (one of VERIFY_STATUSES), `step` (where a run that
+    differs first differs, else None) and `why`)."""
+
+    revision: str
+    k: int | None
+    runs: list[dict]
+    path: Path | None = None
+
+    def count(self, status: str) -> int:
+        return sum(r["status"] == status for r in self.runs)
+
+
+def verify_path(spec: Spec, root: Path = Path(".")) -> Path:
+    """Where `told sweep --verify` writes a spec's verification."""
+    return root / "results" / "verify" / f"{spec.name}.json"
+
+
+def read_verification(path: str | Path) -> Verification | None:
+    """A `told sweep --verify` file (None when there is none).
+
+    Raises:
+        ValueError: the file is not of that format (the message says what is wrong).
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not JSON ({e})") from e
+    if not isinstance(raw, dict) or not isinstance(raw.get("revision"), str) or not isinstance(raw.get("runs"), list):
+        raise ValueError(f"{path}: expected {{\"revision\": ..., \"k\": ..., \"runs\": [...]}}")
+    runs = []
+    for i, r in enumerate(raw["runs"]):
+        if not isinstance(r, dict) or r.get("status") not in VERIFY_STATUSES:
+            raise ValueError(f"{path}: runs[{i}]: status must be one of {', '.join(VERIFY_STATUSES)}, not {r.get('status') if isinstance(r, dict) else r!r}")
+        step = r.get("step")
+        runs.append({"dir": str(r.get("dir", "")), "status": r["status"], "step": None if step is None else float(step), "why": str(r.get("why") or "")})
+    k = raw.get("k")
+    return Verification(raw["revision"], None if k is None else int(k), runs, path)

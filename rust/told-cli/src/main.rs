@@ -120,7 +120,7 @@ enum Command {
         /// checkpoint (besides after every evaluation and every checkpoint_every env steps).
         #[arg(long, default_value_t = told_core::train::CHECKPOINT_MINUTES)]
         checkpoint_minutes: f64,
-        /// No progress line.
+        /// No progress line (the first line, naming the run and its preset, is still printed).
         #[arg(long)]
         quiet: bool,
         /// Also stream eval returns and losses live to this rerun recording (`rerun FILE.rrd` opens it).
@@ -724,8 +724,9 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
         "device": format!("{:?}", run.device), "threads": tch::get_num_threads(),
     });
     let id = identity(run);
+    // The first line of every run, --quiet or not (a sweep's log starts with it).
+    eprintln!("{} on {} (seed {}), preset {}, {} env steps -> {}", agent.name(), run.env, run.seed, run.preset, run.steps, out.display());
     if !quiet {
-        eprintln!("{} on {} (seed {}), preset {}, {} env steps -> {}", agent.name(), run.env, run.seed, run.preset, run.steps, out.display());
         if !described.is_null() {
             eprintln!("derived: {}  params: {}", described["derived"], described["num_params"]);
         }

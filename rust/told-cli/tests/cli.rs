@@ -354,11 +354,11 @@ fn bench_mctx_copy_computes_our_model() {
 }
 
 /// Without --preset, told-zero (and bare TOLD) train the CPU-sized TOLD-ZERO preset, not
-/// TD-MPC2's 5M-parameter default, and the first line says which preset it is.
+/// TD-MPC2's 5M-parameter default, and the first line says which preset it is (--quiet too).
 #[test]
 fn told_zero_without_a_preset_uses_the_zero_preset() {
     let out = tmp("default-preset");
-    let o = told(&["train", "--algo", "told-zero", "--env", "CartPole-v1", "--steps", "10", "--eval-every", "10", "--eval-episodes", "1", "--out", out.to_str().unwrap()]);
+    let o = told(&["train", "--algo", "told-zero", "--env", "CartPole-v1", "--steps", "10", "--eval-every", "10", "--eval-episodes", "1", "--quiet", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let first = stderr(&o).lines().next().unwrap_or_default().to_string();
     assert!(first.contains("preset zero"), "{first}");

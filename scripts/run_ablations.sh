@@ -181,5 +181,6 @@ if [ "$plots" = 1 ]; then
   rm -f "$extra"
   echo "==> report: $(( $(date +%s) - report_start )) s"
 fi
-echo "==> run_ablations.sh --$mode: $(( $(date +%s) - start )) s (setup $setup_s s, ${mode/quick/training} $train_s s); figures in $figures/, report $report"
+case "$mode" in quick) phase=", training $train_s s" ;; verify) phase=", verification $train_s s" ;; full) phase=", runs $train_s s" ;; *) phase="" ;; esac
+echo "==> run_ablations.sh --$mode: $(( $(date +%s) - start )) s (setup $setup_s s$phase); figures in $figures/, report $report"
 [ "$failed" = 0 ] || { echo "run_ablations.sh: some runs failed (see above; each run's sweep.log says why)" >&2; exit 1; }

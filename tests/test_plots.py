@@ -362,3 +362,12 @@ def test_main_writes_every_figure_and_the_report(demo, monkeypatch):
     assert "| [beyond_demo](figs/beyond_demo.png) | learns Acrobot |" in report
     assert "| fast learner | 0-2 | — | 1,000 |" in report
     assert report.rstrip().endswith("42 minutes")
+
+
+def test_a_collector_log_reference_is_cut_at_its_max_step():
+    root = Path(__file__).resolve().parents[1]
+    ref = {"file": "reference/told_zero_paper/sez_pendulum_collector_log.txt", "format": "lightzero_collector_log"}
+    s_all, _ = runs.read_reference(ref, root)
+    s_cut, y_cut = runs.read_reference({**ref, "max_step": 20_000}, root)
+    assert s_all.max() > 100_000 and 0 < len(s_cut) < len(s_all) and len(y_cut) == len(s_cut)
+    assert s_cut.max() <= 20_000

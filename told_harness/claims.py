@@ -330,7 +330,7 @@ def _episodes_to(claim: dict, vs: list[Variant], span: str) -> tuple[str, str]:
 
 REPORT_HEAD = """# Results
 
-Written by `scripts/run_ablations.sh --{profile}` (`python -m told_harness.plots ... --profile {profile}`)
+Written by {how} (`python -m told_harness.plots ... --profile {profile}`)
 from the runs' files; rerunning regenerates every figure and this page. Only complete runs of the
 seeds a spec names are read (the others are counted under each figure). Curves: mean eval return
 over seeds against environment steps, with a 95% bootstrap confidence band (over seeds); the
@@ -362,7 +362,8 @@ held out)": it is not a finding.
 |---|---|---|---|---|
 """
 
-QUICK_CAVEAT = """**These are `--quick` runs**: CPU-sized presets (`cpu`, `zero`), 1-5 seeds and far fewer
+QUICK_CAVEAT = """**These are the committed CPU-sized runs** (each spec's `[quick]` profile; `scripts/run_ablations.sh
+--quick` trains a smaller reproduction of them from scratch): CPU-sized presets (`cpu`, `zero`), 1-5 seeds and far fewer
 env steps than the paper (each figure's title and section say how many and what differs);
 BipedalWalker and dog-run in particular run about a thousand steps, enough to exercise the
 pipeline and nothing more, and some ablation settings are left out. A verdict here is about
@@ -508,7 +509,8 @@ def figure_section(s: Spec, root: Path, profile: str, figure: str, current: str 
 
 def write_report(specs: list[Spec], figures: dict[str, Path], out: Path, profile: str, root: Path = Path("."), extra: str = "") -> str:
     rel = lambda p: Path(p).resolve().relative_to(out.parent.resolve()).as_posix() if Path(p).resolve().is_relative_to(out.parent.resolve()) else str(p)  # noqa: E731
-    text = REPORT_HEAD.format(profile=profile, final=FINAL_EVALS, hold=HOLD, caveat=QUICK_CAVEAT if profile == "quick" else "")
+    how = {"quick": "`scripts/run_ablations.sh --redraw` (and `--verify`, `--quick`)", "full": "`scripts/run_ablations.sh --full`"}.get(profile, f"`--profile {profile}`")
+    text = REPORT_HEAD.format(how=how, profile=profile, final=FINAL_EVALS, hold=HOLD, caveat=QUICK_CAVEAT if profile == "quick" else "")
     paper = [s for s in specs if s.figure]
     beyond = [s for s in specs if not s.figure]
     for s in paper:

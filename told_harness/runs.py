@@ -112,7 +112,9 @@ def read_lightzero_collector_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def read_reference(ref: dict, root: Path) -> tuple[np.ndarray, np.ndarray]:
     path = root / ref["file"]
     if ref.get("format") == "lightzero_collector_log":
-        return read_lightzero_collector_log(path)
+        s, y = read_lightzero_collector_log(path)
+        keep = s <= ref["max_step"] if ref.get("max_step") is not None else np.ones(len(s), bool)
+        return s[keep], y[keep]
     return read_curve(path, max_step=ref.get("max_step"))
 
 

@@ -190,7 +190,9 @@ fn a_damaged_checkpoint_is_refused_in_one_line_and_the_previous_one_resumes() {
         let e = stderr(&o);
         assert!(!o.status.success(), "{damage}: {e}");
         assert!(e.contains("checkpoint/model.ot is damaged") && e.contains("--previous-checkpoint"), "{damage}: {e}");
-        assert_eq!(e.trim().lines().count(), 1, "{damage}: one line, no backtrace: {e}");
+        // The run's first line, then the error in one line, no backtrace.
+        let lines: Vec<&str> = e.trim().lines().collect();
+        assert!(lines.len() == 2 && lines[0].starts_with("tdmpc2 on Pendulum-v1 (seed 0)"), "{damage}: the run's line and one error line: {e}");
     }
     let o = ok(told(&train_args(&d, 0, 800, &["--resume", "--extend", "--previous-checkpoint"])));
     assert!(o.status.success());

@@ -364,3 +364,16 @@ def test_every_claim_of_every_spec_names_a_test_that_matches_its_words():
             if c["test"] == "faster_than_reference":
                 pytest.fail(f"{where}: judged against a reference curve, not our runs")
     assert n >= 15
+
+
+def test_below_does_not_hold_only_when_the_whole_ci_is_at_or_above_the_threshold(tmp_path):
+    steps = [0, 250, 500, 750]
+    spec = make_spec(tmp_path, {
+        # One seed of five never learns: the point estimate is high, the CI reaches below 100.
+        "mixed": {s: {"steps": steps, "returns": [10, 150, 190, 195] if s else [10, 10, 10, 10]} for s in range(5)},
+        "learns": {s: {"steps": steps, "returns": [10, 150, 190, 195 + s]} for s in range(5)},
+    }, seeds=range(5))
+    v = claim(spec, test="below", variants=["mixed"], threshold=100)
+    assert v.holds == "inconclusive", v.text
+    v = claim(spec, test="below", variants=["learns"], threshold=100)
+    assert v.holds == "does not hold", v.text

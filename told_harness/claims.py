@@ -207,8 +207,8 @@ def _judge(test: str, claim: dict, spec: Spec, vs: list[Variant], by_name: dict[
         shown = f"final IQM {v.label} {_ci(t)}, best mean eval {v.mean().max():.1f}"
         if t[2] < thr:
             return "holds", shown + f" (below {thr:g})" + where
-        if t[0] >= thr:
-            return "does not hold", shown + f": it learns (at least {thr:g})" + where
+        if t[1] >= thr:
+            return "does not hold", shown + f": it learns (the CI at or above {thr:g})" + where
         return "inconclusive", shown + f": the CI spans {thr:g}" + where
     # improves
     start = float(v.mean()[0])

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runs import Spec, Variant, Verification, common_window, extra_runs, read_eval, read_reference, read_train, read_verification, verify_path
+from .runs import Spec, Variant, Verification, common_window, extra_runs, read_eval, read_reference, read_train, read_verification, short_rev, verify_path
 from .stats import FINAL_EVALS, HOLD, Window, first_held, first_reach, iqm_diff_ci, iqm_with_ci
 
 #: A claim's variant name that names a `[[plot.runs]]` (other harnesses' runs) by its label.
@@ -391,18 +391,12 @@ def holds_cell(v: Verdict, spec: Spec) -> str:
     return f"**{v.holds}**"
 
 
-def _short_rev(rev: str) -> str:
-    if not rev or rev == "unknown":
-        return "unknown"
-    return rev[:7] + ("-dirty" if rev.endswith("-dirty") else "")
-
-
 def builds_line(variants: list[Variant], extras: list[Variant]) -> str:
     """The builds (run.json's `git_revision`) the runs came from, with counts; a figure of ours
     from more than one build is flagged."""
 
     def counts(vs):
-        c = Counter(_short_rev(r) for v in vs for r in v.revisions)
+        c = Counter(short_rev(r) for v in vs for r in v.revisions)
         return ", ".join(f"{rev} ({n} run{'s' * (n != 1)})" for rev, n in sorted(c.items(), key=lambda kv: (-kv[1], kv[0]))), len(c)
 
     text, n = counts(variants)
@@ -456,7 +450,7 @@ def verification_line(ver: Verification | None, current: str | None = None) -> s
     if cannot:
         whys = list(dict.fromkeys(r["why"] for r in cannot if r["why"]))
         parts.append(f"{len(cannot)} cannot be checked" + (f" ({'; '.join(whys)})" if whys else ""))
-    rev = ver.revision[:7] if len(ver.revision) >= 7 else ver.revision
+    rev = short_rev(ver.revision)
     k = f", first {ver.k} evaluations of each run" if ver.k else ""
     line = f"verified at {rev}{k}: " + (", ".join(parts) if parts else "no runs")
     if current and not current.startswith(ver.revision.removesuffix("-dirty")[:7]):

@@ -31,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from . import plots
-from .runs import Spec, Variant, load_runs, load_spec, read_header, sweep_status
+from .claims import fmt_seeds
+from .runs import Spec, Variant, load_runs, load_spec, short_rev, sweep_status
 from .stats import FINAL_EVALS, final_window
 
 #: The verdicts, in the order the report explains them.
@@ -85,20 +86,11 @@ def load_fresh(path: Path, read_different: bool = False) -> Spec:
     return load_runs(spec, status, read_different=read_different)
 
 
-def _short(rev: str | None) -> str:
-    if not rev:
-        return "unknown"
-    dirty = rev.endswith("-dirty")
-    base = rev[: -len("-dirty")] if dirty else rev
-    return (base[:7] if len(base) >= 7 and all(c in "0123456789abcdef" for c in base) else base) + ("-dirty" if dirty else "")
-
-
 def builds(v: Variant) -> str:
     """The builds (run.json `git_revision`) of a variant's runs: one, or each with its seeds."""
     by: dict[str, list[int]] = {}
-    for seed in v.seeds:
-        head = read_header(v.dir / f"seed_{seed}") if v.dir is not None else {}
-        by.setdefault(_short(head.get("git_revision")), []).append(seed)
+    for seed, rev in zip(v.seeds, v.revisions):
+        by.setdefault(short_rev(rev), []).append(seed)
     if len(by) == 1:
         return next(iter(by))
     return ", ".join(f"{rev} (seed{'s' * (len(s) > 1)} {', '.join(map(str, s))})" for rev, s in by.items())
@@ -199,11 +191,7 @@ def compare(fresh_spec: Spec, committed_spec: Spec) -> list[Row]:
 
 
 def _seeds(seeds: list[int]) -> str:
-    if not seeds:
-        return "none"
-    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
-        return f"{len(seeds)} ({seeds[0]}-{seeds[-1]})"
-    return f"{len(seeds)} ({', '.join(map(str, seeds))})"
+    return f"{len(seeds)} ({fmt_seeds(seeds)})" if seeds else "none"
 
 
 def markdown(rows: list[Row], figures: dict[str, Path] | None = None, relative_to: Path | None = None) -> str:

@@ -109,6 +109,15 @@ def read_lightzero_collector_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(steps), np.array(values)
 
 
+def short_rev(rev: str | None) -> str:
+    """A build as `git log --oneline` names it: a commit's first 7 digits (and `-dirty`)."""
+    if not rev:
+        return "unknown"
+    dirty = rev.endswith("-dirty")
+    base = rev.removesuffix("-dirty")
+    return (base[:7] if len(base) >= 7 and all(c in "0123456789abcdef" for c in base) else base) + ("-dirty" if dirty else "")
+
+
 def read_reference(ref: dict, root: Path) -> tuple[np.ndarray, np.ndarray]:
     path = root / ref["file"]
     if ref.get("format") == "lightzero_collector_log":

@@ -90,6 +90,12 @@ class NativeAgent:
     @property
     def utd(self) -> float:
         """Updates per env step after the seed phase."""
+    @property
+    def buffer_len(self) -> int:
+        """Transitions in the agent's replay buffer (the open episode's included)."""
+    @property
+    def buffer_episodes(self) -> int:
+        """Episodes in the agent's replay buffer (the open one included)."""
     def act(self, obs: npt.NDArray[np.float32], t0: list[bool], eval: bool = False) -> npt.NDArray[np.float32] | npt.NDArray[np.int64]:
         """float32 ``(batch, n_actions)`` in [-1, 1] (tdmpc2) or int64 ``(batch,)`` for obs ``(batch, obs_dim)``."""
     def observe(

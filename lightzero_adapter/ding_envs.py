@@ -16,14 +16,26 @@ name                          task (``env_id`` in the config)        backend
 ``told_dmc``                  ``domain_name`` / ``task_name``        dm_control (told's backend)
 ============================  =====================================  =====================
 
-What they return is what LightZero's envs return:
+What they return is what LightZero's env for the same task returns (tests/lightzero compares
+the types, dtypes and shapes leaf by leaf against LightZero 0.2.0's classes):
 
 - ``reset()``: ``{'observation': float32 array, 'action_mask': int8 ones (discrete) or None
   (continuous), 'to_play': -1, 'timestep': 0}``;
-- ``step(action)``: ``BaseEnvTimestep(obs, reward, done, info)`` with ``reward`` a float32 array
-  of shape (1,) (DI-engine's convention) and, when ``done``, ``info['eval_episode_return']``,
-  the undiscounted, unclipped return. ``info`` also holds ``terminated`` and ``truncated``
-  (``done`` is their or), so a learner can tell a time limit from a terminal state.
+- ``step(action)``: ``BaseEnvTimestep(obs, reward, done, info)``. ``reward`` is what LightZero's
+  env gives: a Python float for CartPole (``cartpole_lightzero``), a 0-d float32 array for every
+  other task (LightZero's ``to_ndarray(rew).astype(np.float32)``). On BipedalWalker and
+  LunarLander the step's ``to_play`` and ``timestep`` are 0-d int64 arrays, as LightZero's
+  ``to_ndarray(obs)`` makes them there. When ``done``, ``info['eval_episode_return']`` is the
+  undiscounted, unclipped return. ``info`` holds one thing LightZero's envs do not:
+  ``terminated`` and ``truncated`` (``done`` is their or), so a learner can tell a time limit
+  from a terminal state; DI-engine and LightZero read no other info key than the return.
+- Config: the keys of ``default_config()`` are honoured. The keys LightZero's zoo configs set
+  for the same env that change nothing here (``env_name``, ``manually_discretization``,
+  ``each_dim_disc_size``, replay paths, ...) are accepted with one warning line per process;
+  one that would change the env in a way told does not implement (``enable_chance=True``,
+  ``save_replay_gif=True``, ``continuous=True`` on a discrete task) is a ValueError, and so is
+  an unknown key, with the nearest valid one suggested. DI-engine's own keys
+  (``collector_env_num``, ``manager``, ...) are accepted silently, as every DI-engine env does.
 - Observation spaces are the task's own, except for the gymnasium-backed tasks, whose
   observations leave the bounds gymnasium declares: theirs are unbounded.
 - Continuous actions are taken in [-1, 1] and mapped to the task's bounds when ``act_scale``
@@ -38,14 +50,17 @@ What they return is what LightZero's envs return:
   seeded.
 
 DI-engine's own checker (``ding.envs.env.env_implementation_check.check_all``) walks the
-observation as arrays, so a LightZero dict (``to_play`` an int, ``action_mask`` None) fails it
-whatever the env; :class:`CheckerView` presents the same observations with those two leaves as
-arrays, which is how tests/lightzero runs the checker on each env.
+observation as arrays and wants rewards of ``reward_space``'s shape (1,), so a LightZero env
+(``to_play`` an int, ``action_mask`` None, a scalar reward) fails it whatever the env;
+:class:`CheckerView` presents the same steps in the checker's terms, which is how
+tests/lightzero runs the checker on each env.
 """
 
 from __future__ import annotations
 
 import copy
+import difflib
+import logging
 import math
 from typing import Any, ClassVar
 
@@ -130,13 +145,36 @@ class ToldEnv(BaseEnv):
     config: ClassVar[dict[str, Any]] = dict(env_id="CartPole-v0", continuous=True, act_scale=True, rew_clip=False)
     #: Env ids this class accepts (None: any).
     env_ids: ClassVar[tuple[str, ...] | None] = None
-    #: Keys DI-engine's and LightZero's configs carry that every env accepts and ignores.
-    _COMMON_KEYS = frozenset({
+    #: DI-engine's own keys (its env managers', collectors' and evaluators'), in every env
+    #: section: accepted silently, as every DI-engine env does.
+    _FRAMEWORK_KEYS = frozenset({
         "collector_env_num", "evaluator_env_num", "n_evaluator_episode", "stop_value", "manager", "type",
-        "import_names", "cfg_type", "replay_path", "save_replay_gif", "replay_path_gif", "max_episode_steps",
-        "collect_max_episode_steps", "eval_max_episode_steps", "manually_discretization", "env_type",
-        "observation_shape", "from_pixels",
+        "import_names", "cfg_type", "max_episode_steps", "collect_max_episode_steps", "eval_max_episode_steps",
     })
+    #: Keys LightZero's env classes or zoo configs set that change nothing in a told env as long
+    #: as they hold one of the values listed (None: any value): accepted with one warning line.
+    #: Any other value would ask for something told's envs do not do: a ValueError.
+    _LIGHTZERO_KEYS: ClassVar[dict[str, tuple[Any, ...] | None]] = {
+        "env_name": None,                  # a label in LightZero's configs
+        "env_type": None,                  # BipedalWalker's 'normal' / 'hardcore' label (hardcore is another env_id)
+        "manually_discretization": (False,),
+        "each_dim_disc_size": None,        # read only by LightZero's *_cont_disc envs
+        "observation_shape": None,
+        "replay_path": (None,),
+        "save_replay_gif": (False,),
+        "replay_path_gif": (None,),
+        "enable_chance": (False,),         # CartPole's stochastic-MuZero test mode
+        "from_pixels": (False,),
+        "render_image": (False,),
+    }
+    #: (class name, ignored keys) already warned about in this process.
+    _warned: ClassVar[set[tuple[str, tuple[str, ...]]]] = set()
+    #: What ``step`` returns as the reward: LightZero's type for this task (see the module docs).
+    _reward_type: ClassVar[str] = "0d"
+    #: Whether ``step`` gives ``to_play`` and ``timestep`` as 0-d int64 arrays (LightZero's Box2D envs).
+    _step_int_arrays: ClassVar[bool] = False
+    #: Keys of ``config`` that must keep their default here (a discrete task's ``continuous``).
+    _fixed_keys: ClassVar[tuple[str, ...]] = ()
     _DISCRETE_BINS = 11
 
     @classmethod
@@ -148,11 +186,8 @@ class ToldEnv(BaseEnv):
 
     def __init__(self, cfg: dict | None = None) -> None:
         cfg = EasyDict(cfg or {})
-        unknown = sorted(set(cfg) - set(self.config) - self._COMMON_KEYS)
-        if unknown:
-            raise ValueError(
-                f"{type(self).__name__}: unknown config key(s) {unknown}; the valid keys are {sorted(self.config)}"
-            )
+        self._check_keys(cfg)
+        cfg = EasyDict({k: v for k, v in cfg.items() if k not in self._fixed_keys})
         merged = self.default_config()
         merged.update(cfg)
         self._cfg = merged
@@ -178,6 +213,41 @@ class ToldEnv(BaseEnv):
         self._init_flag = True
         self._timestep = 0
         self._eval_episode_return = 0.0
+
+    @classmethod
+    def _check_keys(cls, cfg: dict) -> None:
+        """Refuses unknown keys and unsupported values; warns once of LightZero keys it ignores."""
+        name = cls.__name__
+        own = set(cls.config)
+        lightzero = {k for k in cfg if k in cls._LIGHTZERO_KEYS and k not in own}
+        unknown = sorted(set(cfg) - own - cls._FRAMEWORK_KEYS - lightzero)
+        if unknown:
+            valid = sorted(own | cls._FRAMEWORK_KEYS | set(cls._LIGHTZERO_KEYS))
+            hints = []
+            for k in unknown:
+                near = difflib.get_close_matches(k, valid, n=1)
+                hints.append(f"{k!r} (did you mean {near[0]!r}?)" if near else repr(k))
+            raise ValueError(
+                f"{name}: unknown config key(s) {', '.join(hints)}; this env's own keys are {sorted(own)} "
+                f"(LightZero's and DI-engine's keys that change nothing here are accepted too: {sorted(set(valid) - own)})"
+            )
+        for k in cls._fixed_keys:
+            if k in cfg and cfg[k] != cls.config[k]:
+                raise ValueError(f"{name}: {k}={cfg[k]!r} is not possible here: this task has {k}={cls.config[k]!r}")
+        for k in sorted(lightzero):
+            allowed = cls._LIGHTZERO_KEYS[k]
+            if allowed is not None and cfg[k] not in allowed:
+                raise ValueError(
+                    f"{name}: {k}={cfg[k]!r} is a LightZero option that told's envs do not implement "
+                    f"(accepted only as {' or '.join(repr(a) for a in allowed)}); remove it from the env config"
+                )
+        if lightzero:
+            key = (name, tuple(sorted(lightzero)))
+            if key not in cls._warned:
+                cls._warned.add(key)
+                logging.getLogger(__name__).warning(
+                    "%s: ignoring LightZero config key(s) %s: they change nothing in this env", name, sorted(lightzero)
+                )
 
     # -- what subclasses choose -------------------------------------------------------------
 
@@ -232,7 +302,12 @@ class ToldEnv(BaseEnv):
         info: dict[str, Any] = {"terminated": bool(terminated), "truncated": bool(truncated)}
         if done:
             info["eval_episode_return"] = self._eval_episode_return
-        return BaseEnvTimestep(self._obs(obs), np.array([rew], dtype=np.float32), done, info)
+        out = self._obs(obs)
+        if self._step_int_arrays:
+            out["to_play"] = np.array(out["to_play"], dtype=np.int64)
+            out["timestep"] = np.array(out["timestep"], dtype=np.int64)
+        reward: Any = float(rew) if self._reward_type == "float" else np.array(rew, dtype=np.float32)
+        return BaseEnvTimestep(out, reward, done, info)
 
     def random_action(self) -> np.ndarray:
         """A uniformly random action: int64 of shape (1,) (discrete) or float32 of the space's shape."""
@@ -326,8 +401,10 @@ class ToldEnv(BaseEnv):
 class ToldCartPoleEnv(ToldEnv):
     """CartPole (``CartPole-v0``, LightZero's default, or ``CartPole-v1``) on the native Rust port."""
 
-    config: ClassVar[dict[str, Any]] = dict(env_id="CartPole-v0")
+    config: ClassVar[dict[str, Any]] = dict(env_id="CartPole-v0", continuous=False)
     env_ids = ("CartPole-v0", "CartPole-v1")
+    _reward_type = "float"
+    _fixed_keys = ("continuous",)
 
 
 @ENV_REGISTRY.register("told_pendulum")
@@ -342,8 +419,9 @@ class ToldPendulumEnv(ToldEnv):
 class ToldAcrobotEnv(ToldEnv):
     """Acrobot-v1 on the native Rust port."""
 
-    config: ClassVar[dict[str, Any]] = dict(env_id="Acrobot-v1")
+    config: ClassVar[dict[str, Any]] = dict(env_id="Acrobot-v1", continuous=False)
     env_ids = ("Acrobot-v1",)
+    _fixed_keys = ("continuous",)
 
 
 @ENV_REGISTRY.register("told_mountaincar")
@@ -358,8 +436,10 @@ class ToldMountainCarEnv(ToldEnv):
 class ToldBipedalWalkerEnv(ToldEnv):
     """BipedalWalker-v3 through gymnasium; ``rew_clip`` (default, as LightZero's) clips the reward at -10."""
 
-    config: ClassVar[dict[str, Any]] = dict(env_id="BipedalWalker-v3", act_scale=True, rew_clip=True)
+    config: ClassVar[dict[str, Any]] = dict(env_id="BipedalWalker-v3", continuous=True, act_scale=True, rew_clip=True)
     env_ids = ("BipedalWalker-v3",)
+    _step_int_arrays = True
+    _fixed_keys = ("continuous",)
 
 
 @ENV_REGISTRY.register("told_lunarlander")
@@ -367,6 +447,7 @@ class ToldLunarLanderEnv(ToldEnv):
     """LunarLander through gymnasium: ``continuous`` picks the Box(2) version (v3, or v2 on gymnasium < 1.0)."""
 
     config: ClassVar[dict[str, Any]] = dict(env_id="LunarLander", continuous=False, act_scale=True)
+    _step_int_arrays = True
 
     def _resolve_env_id(self, cfg: EasyDict) -> str:
         base = "LunarLanderContinuous" if cfg.get("continuous", False) else "LunarLander"
@@ -392,6 +473,12 @@ class ToldDmcEnv(ToldEnv):
     """
 
     config: ClassVar[dict[str, Any]] = dict(domain_name="cartpole", task_name="swingup", frame_skip=2, act_scale=True)
+    #: LightZero's dmc2gym keys on top: the pixel ones change nothing with state observations.
+    _LIGHTZERO_KEYS: ClassVar[dict[str, tuple[Any, ...] | None]] = {
+        **ToldEnv._LIGHTZERO_KEYS,
+        "warp_frame": None, "scale": None, "frame_stack": (1,), "visualize_reward": None, "height": None,
+        "width": None, "channels_first": None, "resize": None, "clip_rewards": (False,), "action_repeat": (1,),
+    }
 
     def _resolve_env_id(self, cfg: EasyDict) -> str:
         return f"dmc:{cfg.domain_name}-{cfg.task_name}"
@@ -422,8 +509,10 @@ class CheckerView(BaseEnv):
     ``observation_space`` is a ``Dict`` of ``observation`` (the task's Box), ``action_mask``
     (discrete only, int64 Box: the checker wants int64) and ``to_play`` / ``timestep``
     (int64 Box of shape ()); observations are the env's own, with ``to_play`` and ``timestep``
-    as 0-d int64 arrays, ``action_mask`` as int64 and dropped where it is None. Rewards,
-    ``done``, ``info`` and ``random_action`` are the env's, untouched.
+    as 0-d int64 arrays, ``action_mask`` as int64 and dropped where it is None; the reward as
+    DI-engine's float32 array of shape (1,) (LightZero's scalar or 0-d reward, which the env
+    returns, is refused by the checker's ``reward_space`` shape test). ``done``, ``info`` and
+    ``random_action`` are the env's, untouched.
     """
 
     def __init__(self, env: ToldEnv) -> None:  # noqa: D107 (documented on the class)
@@ -450,7 +539,7 @@ class CheckerView(BaseEnv):
 
     def step(self, action: Any) -> BaseEnvTimestep:
         t = self._env.step(action)
-        return BaseEnvTimestep(self._view(t.obs), t.reward, t.done, t.info)
+        return BaseEnvTimestep(self._view(t.obs), np.asarray(t.reward, dtype=np.float32).reshape(1), t.done, t.info)
 
     def seed(self, seed: int, dynamic_seed: bool = True) -> None:
         self._env.seed(seed, dynamic_seed)

@@ -1,17 +1,33 @@
 """A DI-engine policy that runs told's Rust agents (tdmpc2, told, told-zero).
 
-:class:`ToldPolicy` is registered in DI-engine's ``POLICY_REGISTRY`` as ``told``. One
+:class:`ToldPolicy` is registered in DI-engine's ``POLICY_REGISTRY`` as ``told`` (and
+``told_command``, the command-mode class DI-engine's ``serial_pipeline`` asks for). One
 :class:`lightzero_adapter._native.NativeAgent` serves the three modes:
 
 - collect (``_forward_collect``): the agent's exploring action; during its seed phase the
   agent itself draws the random actions, as in ``told train``;
-- learn (``_forward_learn``): every collected transition goes into the agent's own replay
-  buffer (``observe``), followed by the updates the agent owes at that env step
-  (``update(env_step)``: none in the seed phase, ``seed_steps`` updates at its end, then
-  ``utd`` per env step). With one collector env and ``n_sample=1`` (what
-  :mod:`lightzero_adapter.train` runs) the order of acting, storing and updating is exactly
-  ``told train``'s;
+- storing (``_get_train_sample``, called by DI-engine's collector once for every stretch of
+  transitions it has collected): **the agent's own replay buffer owns the data**. Each env step
+  reaches ``get_train_sample`` exactly once, so that is where it is stored (``observe``); the
+  agent samples its own batches from that buffer (TD-MPC2's horizon-long sequences, TOLD-ZERO's
+  n-step targets), which DI-engine's replay buffer cannot give. What ``get_train_sample``
+  returns goes on to DI-engine's buffer, which the agent never reads (the default config keeps
+  it small);
+- learn (``_forward_learn``): the updates the agent owes at the env steps stored so far
+  (``update(env_step)``: none in the seed phase, ``seed_steps`` updates at its end, then ``utd``
+  per env step). The batch DI-engine samples from its buffer and passes in is not read, so a
+  replayed sample is never stored twice, and the number of updates follows told's schedule
+  whatever DI-engine's ``update_per_collect`` is (a second call at the same env step makes
+  none). With one collector env and ``n_sample=1`` (what :mod:`lightzero_adapter.train` runs)
+  the order of acting, storing and updating is exactly ``told train``'s; under
+  ``serial_pipeline`` with several collector envs, whole episodes are stored as they end
+  (``traj_len_inf=True``, the default here) and the updates they owe follow each collect, the
+  usual off-policy order of DI-engine;
 - eval (``_forward_eval``): the deterministic action (policy mean / argmax, or MPPI).
+
+The agent's buffer stores episodes contiguously: a stretch that does not continue the open
+episode (another env's, when ``traj_len_inf`` is off with several collector envs) is a
+RuntimeError naming the fix.
 
 Observations are LightZero's dicts (``observation``, ``action_mask``, ``to_play``,
 ``timestep``); ``timestep == 0`` marks an episode's first step (MPPI's warm start is reset).
@@ -20,10 +36,12 @@ Continuous actions are returned in [-1, 1]: the env maps them to its bounds (Lig
 the env gives it (every ``told_*`` env) and otherwise by the step count reaching
 ``episode_length`` (LightZero's own envs only say ``done``).
 
-Config (``policy=dict(...)`` of a LightZero-style ``main_config``; ``default_config()`` lists
-every key): ``algo``, ``preset``, ``overrides`` (``told train --set`` strings), ``seed``,
-``episode_length``, ``device``, ``threads``, and ``model=dict(observation_shape,
-action_space_size, continuous_action_space)`` as LightZero's configs name them.
+Config (``policy=dict(...)`` of a LightZero-style or DI-engine ``main_config``;
+``default_config()`` lists every key): ``algo``, ``preset``, ``overrides`` (``told train --set``
+strings), ``seed``, ``episode_length``, ``device``, ``threads``, ``model=dict(observation_shape,
+action_space_size, continuous_action_space)`` as LightZero's configs name them, and the sections
+DI-engine's ``serial_pipeline`` reads (``learn``, ``collect``, ``eval``, ``other.replay_buffer``,
+``priority``), complete in the defaults.
 """
 
 from __future__ import annotations
@@ -36,11 +54,12 @@ from typing import Any
 import numpy as np
 import torch
 from ding.policy import Policy
+from ding.policy.command_mode_policy_instance import DummyCommandModePolicy
 from ding.utils import POLICY_REGISTRY
 
 from . import _native
 
-__all__ = ["ToldPolicy", "ALGOS"]
+__all__ = ["ToldPolicy", "ToldCommandModePolicy", "ALGOS"]
 
 #: The agents this policy runs, and whether their actions are discrete.
 ALGOS = {"tdmpc2": False, "told": True, "told-zero": True}
@@ -86,10 +105,25 @@ class ToldPolicy(Policy):
         # (int) libtorch threads (told runs one per run)
         threads=1,
         model=dict(observation_shape=3, action_space_size=1, continuous_action_space=True),
-        # batch_size: DI-engine's learner asks for one; the agent samples its own (config key batch_size)
-        learn=dict(batch_size=1, learner=dict(hook=dict(save_ckpt_after_iter=10**9, log_show_after_iter=10**9))),
+        # (bool) no prioritised replay in DI-engine's buffer (the agent samples its own)
+        priority=False,
+        priority_IS_weight=False,
+        # (bool) DI-engine's collector hands whole episodes to get_train_sample, so that several
+        # collector envs store contiguous episodes (lightzero_adapter.train, one env and one step
+        # per collect, turns it off)
+        traj_len_inf=True,
+        # batch_size: DI-engine's learner asks for one; the agent samples its own (config key
+        # batch_size). update_per_collect: the learner's calls per collect; the first one makes
+        # every update owed, the others none.
+        learn=dict(
+            update_per_collect=1,
+            batch_size=1,
+            learner=dict(hook=dict(save_ckpt_after_iter=10**9, log_show_after_iter=10**9)),
+        ),
         collect=dict(n_sample=1, unroll_len=1),
-        eval=dict(),
+        eval=dict(evaluator=dict(eval_freq=1000)),
+        # DI-engine's replay buffer: a pass-through the agent never reads
+        other=dict(replay_buffer=dict(replay_buffer_size=64)),
     )
 
     # -- model ------------------------------------------------------------------------------
@@ -120,6 +154,9 @@ class ToldPolicy(Policy):
         self._obs_dim = obs_dim
         self._discrete = ALGOS[algo]
         self._episode_length = int(cfg.episode_length)
+        self._env_step = 0  # transitions stored in the agent's buffer
+        self._updated_to = 0  # the env step whose updates were made last
+        self._open_next_obs: np.ndarray | None = None  # the open episode's last next_obs
         return model if model is not None else _NoModel()
 
     @property
@@ -130,27 +167,51 @@ class ToldPolicy(Policy):
     # -- learn ------------------------------------------------------------------------------
 
     def _init_learn(self) -> None:
-        self._env_step = 0
         self._last_metrics: dict[str, float] = {}
+        # DI-engine's learner and serial_pipeline read these attributes
+        self._priority = bool(self._cfg.get("priority", False))
+        self._priority_IS_weight = bool(self._cfg.get("priority_IS_weight", False))
+        if self._priority:
+            raise ValueError("policy.priority=True: the told policy samples its own buffer; DI-engine's prioritised replay does not apply")
 
-    def _forward_learn(self, data: list[dict[str, Any]]) -> dict[str, Any]:
-        """Stores each transition of ``data`` and makes the updates owed at its env step."""
-        for t in data:
-            obs = _numpy(t["obs"]).astype(np.float32).reshape(1, self._obs_dim)
-            nxt = _numpy(t["next_obs"]).astype(np.float32).reshape(1, self._obs_dim)
-            action = _numpy(t["action"])
-            if self._discrete:
-                action = action.astype(np.int64)
-            self._agent.observe(obs, action, float(_numpy(t["reward"]).reshape(-1)[0]), nxt,
-                                bool(t["terminated"]), bool(t["truncated"]))
-            self._env_step += 1
-            metrics = self._agent.update(self._env_step)
+    @property
+    def env_steps_stored(self) -> int:
+        """Transitions stored in the agent's replay buffer through ``get_train_sample``."""
+        return self._env_step
+
+    def _forward_learn(self, data: Any) -> dict[str, Any]:
+        """The updates the agent owes at the env steps stored so far; ``data`` (DI-engine's
+        sample) is not read: the agent samples its own buffer (see the module docs)."""
+        # the agent's schedule is per env step (the seed-phase burst at its last step, then utd
+        # per step): every step stored since the last call, in order
+        while self._updated_to < self._env_step:
+            self._updated_to += 1
+            metrics = self._agent.update(self._updated_to)
             if metrics is not None:
                 self._last_metrics = {k: float(v) for k, v in json.loads(metrics).items() if isinstance(v, (int, float))}
         out = {k: self._last_metrics.get(k, 0.0) for k in self._monitor_vars_learn()}
         out["updates"] = float(self._agent.updates)
         out["env_step"] = float(self._env_step)
         return out
+
+    def _store(self, t: dict[str, Any]) -> None:
+        """One transition into the agent's buffer, refusing one that breaks the open episode."""
+        obs = _numpy(t["obs"]).astype(np.float32).reshape(1, self._obs_dim)
+        nxt = _numpy(t["next_obs"]).astype(np.float32).reshape(1, self._obs_dim)
+        if self._open_next_obs is not None and not np.array_equal(obs, self._open_next_obs):
+            raise RuntimeError(
+                f"told policy: a transition at env step {self._env_step} does not continue the open episode "
+                "(its obs is not the last next_obs): stretches of several envs' episodes interleave. The agent's "
+                "buffer stores whole episodes: set policy.traj_len_inf=True (DI-engine's collector then hands "
+                "whole episodes to get_train_sample) or collect with one env"
+            )
+        action = _numpy(t["action"])
+        if self._discrete:
+            action = action.astype(np.int64)
+        terminated, truncated = bool(t["terminated"]), bool(t["truncated"])
+        self._agent.observe(obs, action, float(_numpy(t["reward"]).reshape(-1)[0]), nxt, terminated, truncated)
+        self._env_step += 1
+        self._open_next_obs = None if terminated or truncated else nxt
 
     def _monitor_vars_learn(self) -> list[str]:
         """The values each ``_forward_learn`` returns (DI-engine logs them)."""
@@ -167,7 +228,7 @@ class ToldPolicy(Policy):
                     p = os.path.join(root, n)
                     with open(p, "rb") as f:
                         files[os.path.relpath(p, d)] = f.read()
-        return {"told_agent_files": files, "env_step": self._env_step}
+        return {"told_agent_files": files, "env_step": self._env_step, "updated_to": self._updated_to}
 
     def _load_state_dict_learn(self, state_dict: dict[str, Any]) -> None:
         """Restores a state made by :meth:`_state_dict_learn`."""
@@ -181,6 +242,8 @@ class ToldPolicy(Policy):
                     f.write(data)
             self._agent.load(d)
         self._env_step = int(state_dict.get("env_step", 0))
+        self._updated_to = int(state_dict.get("updated_to", self._env_step))
+        self._open_next_obs = None
 
     # -- collect ----------------------------------------------------------------------------
 
@@ -231,7 +294,14 @@ class ToldPolicy(Policy):
         }
 
     def _get_train_sample(self, transitions: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        """The transitions themselves (the agent slices its own buffer)."""
+        """Stores each transition in the agent's buffer (the one place every env step passes
+        once) and returns them, for DI-engine's buffer, which the agent does not read.
+
+        Raises:
+            RuntimeError: the transitions do not continue the open episode (see the module docs).
+        """
+        for t in transitions:
+            self._store(t)
         return list(transitions)
 
     def _reset_collect(self, data_id: list[int] | None = None) -> None:
@@ -255,3 +325,9 @@ class ToldPolicy(Policy):
 
     def __repr__(self) -> str:
         return f"ToldPolicy({self._agent!r})"
+
+
+@POLICY_REGISTRY.register("told_command")
+class ToldCommandModePolicy(ToldPolicy, DummyCommandModePolicy):
+    """The ``told`` policy with DI-engine's command mode (no settings to pass between workers),
+    which ``ding.entry.serial_pipeline`` creates as ``<policy type>_command``."""

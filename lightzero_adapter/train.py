@@ -126,6 +126,7 @@ def train(main: EasyDict, create: EasyDict, seed: int, out: str | os.PathLike[st
     main.env.stop_value = float("inf")  # run to max_env_step, as told train does
     main.policy.collect = EasyDict(main.policy.get("collect", {}))
     main.policy.collect.n_sample = 1
+    main.policy.traj_len_inf = False  # each step to get_train_sample (the agent's buffer) as it happens
 
     if quiet:
         logging.getLogger().setLevel(logging.WARNING)

@@ -203,9 +203,96 @@ def test_a_bad_action_names_the_expected_one(case: str, action: np.ndarray, matc
 
 
 def test_bad_config_names_the_valid_keys() -> None:
-    with pytest.raises(ValueError, match=r"unknown config key\(s\) \['env_idd'\].*env_id"):
+    with pytest.raises(ValueError, match=r"unknown config key\(s\) 'env_idd' \(did you mean 'env_id'\?\).*env_id"):
         ding_envs.ToldCartPoleEnv(EasyDict(env_idd="CartPole-v1"))
     with pytest.raises(ValueError, match=r"not one of \['CartPole-v0', 'CartPole-v1'\]"):
         ding_envs.ToldCartPoleEnv(EasyDict(env_id="Pendulum-v1"))
     with pytest.raises(ValueError, match="told_dmc"):
         ding_envs.ToldDmcEnv(EasyDict(domain_name="nosuch", task_name="run"))
+
+
+def _structure(x: Any) -> Any:
+    """The types, dtypes and shapes of a (nested) value, leaf by leaf."""
+    if isinstance(x, dict):
+        return {k: _structure(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return ("ndarray", x.shape, str(x.dtype))
+    if isinstance(x, np.generic):
+        return ("numpy scalar", str(x.dtype))
+    return type(x).__name__
+
+
+def _lightzero_pairs() -> list[tuple[str, Any, Any]]:
+    from zoo.box2d.bipedalwalker.envs.bipedalwalker_env import BipedalWalkerEnv
+    from zoo.box2d.lunarlander.envs.lunarlander_env import LunarLanderEnv
+    from zoo.classic_control.cartpole.envs.cartpole_lightzero_env import CartPoleEnv
+    from zoo.classic_control.mountain_car.envs.mtcar_lightzero_env import MountainCarEnv
+    from zoo.classic_control.pendulum.envs.pendulum_lightzero_env import PendulumEnv
+
+    pend_disc = PendulumEnv.default_config()
+    pend_disc.continuous = False
+    lunar_cont = LunarLanderEnv.default_config()
+    lunar_cont.env_id = "LunarLanderContinuous-v2"
+    mtcar = EasyDict(env_id="MountainCar-v0", replay_path=None, save_replay_gif=False, replay_path_gif=None, act_scale=False)
+    return [
+        ("told_cartpole", lambda: CartPoleEnv(CartPoleEnv.default_config()), lambda: np.array([0])),
+        ("told_pendulum", lambda: PendulumEnv(PendulumEnv.default_config()), lambda: np.array([0.3], np.float32)),
+        ("told_pendulum_discrete", lambda: PendulumEnv(pend_disc), lambda: np.array([3])),
+        ("told_mountaincar", lambda: MountainCarEnv(mtcar), lambda: np.array([1])),
+        ("told_bipedalwalker", lambda: BipedalWalkerEnv(BipedalWalkerEnv.default_config()), lambda: np.full(4, 0.5, np.float32)),
+        ("told_lunarlander", lambda: LunarLanderEnv(LunarLanderEnv.default_config()), lambda: np.array([0])),
+        ("told_lunarlander_continuous", lambda: LunarLanderEnv(lunar_cont), lambda: np.zeros(2, np.float32)),
+    ]
+
+
+def _shapes_of_one_episode(env: Any, action: Any) -> dict[str, Any]:
+    env.seed(0, dynamic_seed=False)
+    out = {"reset": _structure(env.reset())}
+    t = env.step(action())
+    out |= {"step": _structure(t.obs), "reward": _structure(t.reward), "done": _structure(t.done), "info": set(t.info)}
+    for _ in range(2000):
+        if t.done:
+            break
+        t = env.step(action())
+    assert t.done
+    out |= {"last step": _structure(t.obs), "last reward": _structure(t.reward), "last info": set(t.info)}
+    env.close()
+    return out
+
+
+@pytest.mark.parametrize("case", [
+    "told_cartpole", "told_pendulum", "told_pendulum_discrete", "told_mountaincar", "told_bipedalwalker",
+    "told_lunarlander", "told_lunarlander_continuous",
+])
+def test_what_each_env_returns_has_lightzeros_types_dtypes_and_shapes(case: str) -> None:
+    """Reward, observation dict and info, leaf by leaf, against LightZero's env for the task (not flattened)."""
+    _, make_theirs, action = next(p for p in _lightzero_pairs() if p[0] == case)
+    theirs = _shapes_of_one_episode(make_theirs(), action)
+    ours = _shapes_of_one_episode(_make(case), action)
+    for key in ("reset", "step", "reward", "done", "last step", "last reward"):
+        assert ours[key] == theirs[key], (case, key)
+    for key in ("info", "last info"):
+        # old gym's TimeLimit key (LightZero's MountainCar runs on gym): our 'truncated' says it
+        missing = theirs[key] - ours[key] - {"TimeLimit.truncated"}
+        assert not missing, (case, key, missing)
+        assert ours[key] - theirs[key] <= {"terminated", "truncated"}, (case, key)
+
+
+def test_lightzeros_zoo_keys_are_accepted_with_one_warning_and_unsupported_values_refused(caplog: pytest.LogCaptureFixture) -> None:
+    ding_envs.ToldEnv._warned.clear()  # noqa: SLF001 (a fresh process's state)
+    zoo_cartpole = dict(env_id="CartPole-v0", continuous=False, manually_discretization=False, env_name="CartPole-v0",
+                        collector_env_num=8, evaluator_env_num=3, n_evaluator_episode=3, manager=dict(shared_memory=False))
+    with caplog.at_level("WARNING"):
+        for _ in range(3):
+            env = ding_envs.ToldCartPoleEnv(EasyDict(zoo_cartpole))
+    lines = [r.getMessage() for r in caplog.records if "ignoring LightZero config key" in r.getMessage()]
+    assert lines == ["ToldCartPoleEnv: ignoring LightZero config key(s) ['env_name', 'manually_discretization']: they change nothing in this env"]
+    assert env.env_id == "CartPole-v0"
+    with pytest.raises(ValueError, match=r"continuous=True is not possible here"):
+        ding_envs.ToldCartPoleEnv(EasyDict(continuous=True))
+    with pytest.raises(ValueError, match=r"enable_chance=True is a LightZero option that told's envs do not implement"):
+        ding_envs.ToldCartPoleEnv(EasyDict(enable_chance=True))
+    with pytest.raises(ValueError, match=r"save_replay_gif=True"):
+        ding_envs.ToldPendulumEnv(EasyDict(save_replay_gif=True))
+    # Pendulum's own continuous is honoured, not ignored
+    assert ding_envs.ToldPendulumEnv(EasyDict(continuous=False, each_dim_disc_size=11)).action_space.n == 11

@@ -92,14 +92,20 @@ def test_the_learn_state_round_trips(tmp_path: Path) -> None:
     a = _policy()
     rng = np.random.default_rng(0)
     data = []
+    n = rng.normal(size=3).astype(np.float32)
     for t in range(30):
-        o, n = rng.normal(size=3).astype(np.float32), rng.normal(size=3).astype(np.float32)
+        o, n = n, rng.normal(size=3).astype(np.float32)  # one episode: each obs the last next_obs
         out = a.collect_mode.forward({0: _obs(o, t)})
         assert out[0]["action"].shape == (1,) and -1 <= float(out[0]["action"][0]) <= 1
         ts = BaseEnvTimestep(_obs(n, t + 1), np.array([-1.0], np.float32), False, {"terminated": False, "truncated": False})
         data.append(a.collect_mode.process_transition(_obs(o, t), out[0], ts))
-    info = a.learn_mode.forward(data)
+    samples = a.collect_mode.get_train_sample(data)  # where the agent stores them
+    assert a.agent.buffer_len == 30 and len(samples) == 30
+    info = a.learn_mode.forward(samples)
     assert info["updates"] == 20 + 10 and info["env_step"] == 30
+    # DI-engine's learner calling again with the same replayed samples: nothing stored, no update
+    again = a.learn_mode.forward(samples)
+    assert again["updates"] == 30 and a.agent.buffer_len == 30
     assert set(a.learn_mode.monitor_vars()) <= set(info)
     state = a.learn_mode.state_dict()
     b = _policy(seed=1)

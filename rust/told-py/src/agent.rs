@@ -171,6 +171,18 @@ impl NativeAgent {
         self.learner().resolved().config().utd
     }
 
+    /// Transitions in the agent's replay buffer (the open episode's included).
+    #[getter]
+    fn buffer_len(&self) -> usize {
+        self.learner().buffer().len()
+    }
+
+    /// Episodes in the agent's replay buffer (the open one included).
+    #[getter]
+    fn buffer_episodes(&self) -> usize {
+        self.learner().buffer().num_episodes()
+    }
+
     /// One action per row of `obs` (float32, shape `(batch, obs_dim)`); `t0[i]`: row i is
     /// the first step of an episode. With `eval`, the deterministic action. Returns float32
     /// `(batch, n_actions)` in [-1, 1] (tdmpc2) or int64 `(batch,)` (told, told-zero).

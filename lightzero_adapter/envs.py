@@ -1,8 +1,15 @@
-"""gymnasium environments for every told env id: :func:`make_env`.
+"""gymnasium environments for every told env id: :func:`make_env`, and ``told/<id>`` in
+gymnasium's registry.
 
 - Native ids (``CartPole-v1``, ``Pendulum-v1``, ...) give a :class:`RustEnv`, a
-  ``gymnasium.Env`` backed by the Rust port, with exactly gymnasium's spaces and spec;
-  ``reset(seed=s)`` gives the observation gymnasium's own env gives for ``s``.
+  ``gymnasium.Env`` backed by the Rust port, with exactly gymnasium's spaces and its spec's
+  time limit and reward threshold; ``reset(seed=s)`` gives the observation gymnasium's own env
+  gives for ``s``. Importing this module (``import lightzero_adapter`` does) registers each as
+  ``told/<id>``, so ``gymnasium.make("told/CartPole-v1")`` and
+  ``gymnasium.make_vec("told/CartPole-v1", num_envs=8)`` give the Rust env (and
+  ``gymnasium.make("lightzero_adapter:told/CartPole-v1")`` imports it first). The ``told``
+  namespace keeps the ids apart from gymnasium's: ``CartPole-v1`` stays gymnasium's Python env,
+  and ``env.spec.id`` of a Rust env is ``told/CartPole-v1``.
 - ``gym:<ID>`` and the named gymnasium tasks (``BipedalWalker-v3``, ``LunarLander-v3``,
   ``LunarLanderContinuous-v3``) give ``gymnasium.make(ID, **kwargs)`` itself, wrapped in
   :class:`StateWrapper` for ``get_state`` / ``set_state``.
@@ -26,9 +33,11 @@ from gymnasium.envs.registration import EnvSpec, load_env_creator
 
 from . import _native
 
-__all__ = ["RustEnv", "StateWrapper", "make_env", "native_ids", "registry"]
+__all__ = ["RustEnv", "StateWrapper", "make_env", "native_ids", "registry", "register_envs", "NAMESPACE"]
 
 _ENTRY_POINT = "lightzero_adapter.envs:RustEnv"
+#: The gymnasium namespace of the Rust envs' ids.
+NAMESPACE = "told"
 
 
 def registry() -> list[tuple[str, str]]:
@@ -86,10 +95,8 @@ class RustEnv(gymnasium.Env[np.ndarray, Any]):
             self.metadata = {"render_modes": []}
         else:
             ref = gymnasium.spec(env_id)
-            # gymnasium's registration, made by this class: `env.spec.make()` gives a RustEnv
-            self.spec = dataclasses.replace(
-                ref, entry_point=_ENTRY_POINT, kwargs={"env_id": env_id}, vector_entry_point=None
-            )
+            # told/<id>, the registration register_envs makes: `env.spec.make()` gives a RustEnv
+            self.spec = _told_spec(ref)
             ref_meta = getattr(load_env_creator(ref.entry_point), "metadata", {})
             self.metadata = {"render_modes": [], "render_fps": ref_meta.get("render_fps")}
             if ref.max_episode_steps != self._env.max_episode_steps:
@@ -179,6 +186,29 @@ class StateWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
         u.state = new.astype(old.dtype if old.dtype.kind == "f" else np.float64).reshape(old.shape)
 
 
+def _told_spec(ref: EnvSpec) -> EnvSpec:
+    """``told/<id>``: gymnasium's spec of a native id with the Rust env as its entry point."""
+    return dataclasses.replace(
+        ref, id=f"{NAMESPACE}/{ref.id}", entry_point=_ENTRY_POINT, kwargs={"env_id": ref.id}, vector_entry_point=None,
+        additional_wrappers=(),
+    )
+
+
+def register_envs() -> list[str]:
+    """Registers ``told/<id>`` in gymnasium's registry for every native env (idempotent), with
+    gymnasium's time limit and reward threshold for the id; returns the registered ids."""
+    ids = []
+    for env_id in native_ids():
+        spec = _told_spec(gymnasium.spec(env_id))
+        if spec.id not in gymnasium.registry:
+            gymnasium.register(
+                id=spec.id, entry_point=spec.entry_point, kwargs=spec.kwargs, max_episode_steps=spec.max_episode_steps,
+                reward_threshold=spec.reward_threshold, nondeterministic=spec.nondeterministic,
+            )
+        ids.append(spec.id)
+    return ids
+
+
 def make_env(id: str, **kwargs: Any) -> gymnasium.Env:  # noqa: A002 (gymnasium.make's name)
     """The gymnasium env for a told id (see the module docs).
 
@@ -209,3 +239,6 @@ def make_env(id: str, **kwargs: Any) -> gymnasium.Env:  # noqa: A002 (gymnasium.
     except ValueError as e:
         raise ValueError(str(e)) from None
     raise ValueError(f"unknown env id {id!r}")  # pragma: no cover (the registry knows every id)
+
+
+register_envs()

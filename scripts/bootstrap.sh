@@ -101,7 +101,7 @@ if [ ! -f "$venv/.complete" ]; then
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --progress-bar off \
     -r "$root/scripts/requirements.txt" -c "$root/scripts/constraints.txt" || fail
   step="check the installed packages"
-  "$venv/bin/python" -c 'import torch, gymnasium, numpy, mujoco, dm_control, rerun, matplotlib, rliable, pytest' || fail
+  "$venv/bin/python" -c 'import torch, gymnasium, numpy, mujoco, dm_control, rerun, matplotlib, pytest; from rliable import library' || fail
   touch "$venv/.complete"
 else
   say "environment $venv is ready"

@@ -10,6 +10,8 @@
 #   options: --jobs N (runs at a time; default 2, or $TOLD_JOBS)   --dry-run (list the runs)
 #            --evals K (with --verify: evaluations compared a run; default 2)   --no-plots
 #            --ray ADDRESS (run on a Ray cluster; `local` starts one)
+#            --device cpu|cuda|auto (where the runs compute; default cpu, auto with --full: CUDA
+#              when present; a spec's runs_per_gpu runs share a GPU, locally or as Ray's fractional GPUs)
 #            --note TEXT (a sentence for the report about the machine, e.g. that it was shared)
 #   FIGURE: 4a 4b 4c 4d 5 6 7 B, or a spec name (fig7, beyond_acrobot, ...; see benchmarks/).
 #
@@ -31,9 +33,9 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
-usage() { sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,33p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "run_ablations.sh: $*" >&2; exit 2; }
-mode="" only=() jobs=${TOLD_JOBS:-2} dry=0 plots=1 ray=() note="" evals=2
+mode="" only=() jobs=${TOLD_JOBS:-2} dry=0 plots=1 ray=() note="" evals=2 device=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) mode=quick ;;
@@ -45,6 +47,8 @@ while [ $# -gt 0 ]; do
     --only=*) only+=("${1#--only=}") ;;
     --jobs) [ $# -ge 2 ] || die "--jobs needs a number"; jobs=$2; shift ;;
     --ray) [ $# -ge 2 ] || die "--ray needs an address (or local)"; ray=(--ray "$2"); shift ;;
+    --device) [ $# -ge 2 ] || die "--device needs cpu, cuda or auto"; device=$2; shift ;;
+    --device=*) device=${1#--device=} ;;
     --dry-run) dry=1 ;;
     --note) [ $# -ge 2 ] || die "--note needs a sentence"; note=$2; shift ;;
     --no-plots) plots=0 ;;
@@ -55,6 +59,10 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$mode" ] || { usage >&2; exit 2; }
 [[ "$jobs" =~ ^[1-9][0-9]*$ ]] || die "--jobs must be a positive number, not '$jobs'"
+# The paper's settings are GPU-sized: --full takes CUDA when present unless told otherwise.
+[ -n "$device" ] || { [ "$mode" = full ] && device=auto || device=cpu; }
+case "$device" in cpu|cuda|auto) ;; *) die "--device must be cpu, cuda or auto, not '$device'" ;; esac
+[ "$device" = cpu ] || [ "$mode" = quick ] || [ "$mode" = full ] || die "--device is for --quick and --full (--verify reruns on the CPU; --redraw trains nothing)"
 
 all_specs=(benchmarks/fig*.toml benchmarks/beyond_*.toml)
 # The specs to run: all, or those --only names (a figure id as in SPEC §5, or a spec name).
@@ -120,7 +128,7 @@ fi
 case "$mode" in
   quick|full)
     echo "==> told sweep --profile $profile: ${specs[*]}"
-    sweep_args=(--profile "$profile" --jobs "$jobs" "${ray[@]}")
+    sweep_args=(--profile "$profile" --jobs "$jobs" --device "$device" "${ray[@]}")
     [ "$dry" = 1 ] && sweep_args+=(--dry-run)
     told sweep "${specs[@]}" "${sweep_args[@]}" || failed=1
     [ "$dry" = 1 ] && exit $failed ;;

@@ -64,7 +64,7 @@ def test_spaces_and_spec_equal_gymnasiums(env_id: str) -> None:
         else:
             assert ours.n == theirs.n and ours.start == theirs.start
     assert env.spec is not None and ref.spec is not None
-    assert env.spec.id == env_id
+    assert env.spec.id == f"told/{env_id}"  # apart from gymnasium's own id
     assert env.spec.max_episode_steps == ref.spec.max_episode_steps
     assert env.spec.reward_threshold == ref.spec.reward_threshold
     assert env.render_mode is None
@@ -243,3 +243,60 @@ def test_dmc_check_env() -> None:
     flags = [env.step(env.action_space.sample())[2:4] for _ in range(500)]
     assert flags[-1] == (False, True)
     assert all(f == (False, False) for f in flags[:-1])
+
+
+def test_every_native_env_is_registered_in_the_told_namespace() -> None:
+    from lightzero_adapter.envs import register_envs
+
+    ids = register_envs()  # idempotent: import already registered them
+    assert ids == [f"told/{i}" for i in NATIVE]
+    for env_id in NATIVE:
+        spec, ref = gymnasium.spec(f"told/{env_id}"), gymnasium.spec(env_id)
+        assert spec.namespace == "told" and spec.name == ref.name and spec.version == ref.version
+        assert spec.max_episode_steps == ref.max_episode_steps and spec.reward_threshold == ref.reward_threshold
+        # gymnasium's own id is untouched
+        assert ref.entry_point != spec.entry_point and not isinstance(gymnasium.make(env_id).unwrapped, RustEnv)
+
+
+@pytest.mark.parametrize("env_id", NATIVE)
+def test_gymnasium_make_on_told_ids_matches_make_env(env_id: str) -> None:
+    env = gymnasium.make(f"told/{env_id}")
+    assert isinstance(env.unwrapped, RustEnv) and env.spec is not None and env.spec.id == f"told/{env_id}"
+    ours = make_env(env_id)
+    actions = _random_actions(ours.action_space, 300, seed=4)
+    a, b = _rollout(env, 9, actions), _rollout(ours, 9, actions)
+    for x, y in zip(a[0], b[0]):
+        np.testing.assert_array_equal(x, y)
+    assert len(a[1]) == len(b[1])
+    for (o1, r1, t1, u1), (o2, r2, t2, u2) in zip(a[1], b[1]):
+        np.testing.assert_array_equal(o1, o2)
+        assert (r1, t1, u1) == (r2, t2, u2)
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1"])
+def test_make_vec_on_told_ids_steps_each_env_as_make_env(env_id: str) -> None:
+    vec = gymnasium.make_vec(f"told/{env_id}", num_envs=3)
+    obs, _ = vec.reset(seed=[5, 6, 7])
+    singles = [make_env(env_id) for _ in range(3)]
+    first = [e.reset(seed=s)[0] for e, s in zip(singles, [5, 6, 7])]
+    np.testing.assert_array_equal(obs, np.stack(first))
+    actions = _random_actions(singles[0].action_space, 40, seed=2)
+    for a in actions:
+        batch = np.array([a] * 3)
+        vobs, vrew, vterm, vtrunc, _ = vec.step(batch)
+        for k, e in enumerate(singles):
+            o, r, t, u, _ = e.step(a)
+            if t or u:
+                o, _ = e.reset()  # the vector env resets on the next step (gymnasium's next-step autoreset)
+                break
+            np.testing.assert_array_equal(vobs[k], o)
+            assert (float(vrew[k]), bool(vterm[k]), bool(vtrunc[k])) == (float(r), t, u)
+        else:
+            continue
+        break
+    vec.close()
+
+
+def test_the_module_colon_form_imports_and_gives_the_rust_env() -> None:
+    env = gymnasium.make("lightzero_adapter:told/Acrobot-v1")
+    assert isinstance(env.unwrapped, RustEnv)

@@ -127,16 +127,35 @@ def test_status_names_each_runs_variant_as_the_sweep_does(tmp_path):
 
 @pytest.mark.skipif(RERUN is None, reason="needs rerun-sdk's rerun command (scripts/requirements.txt)")
 def test_live_rerun_stream_and_to_rrd(tmp_path):
+    # two variants with the same algorithm, env and seed, and a second folder with a variant of the same name
     told("train", "--algo", "random", "--env", "CartPole-v1", "--seed", "3", "--steps", "100", "--eval-every", "50",
          "--eval-episodes", "2", "--out", "runs/a/seed_3", "--quiet", "--rerun", "live.rrd", cwd=tmp_path)
-    told("train", "--algo", "random", "--env", "Pendulum-v1", "--seed", "4", "--steps", "100", "--eval-every", "50",
-         "--eval-episodes", "1", "--out", "runs/b/seed_4", "--quiet", cwd=tmp_path)
-    subprocess.run([sys.executable, str(ROOT / "scripts/to_rrd.py"), "runs", "--out", "all.rrd"], cwd=tmp_path, check=True, timeout=300)
-    for rrd, runs in (("live.rrd", None), ("all.rrd", ["a/seed_3", "b/seed_4"])):
+    told("train", "--algo", "random", "--env", "CartPole-v1", "--seed", "3", "--steps", "100", "--eval-every", "50",
+         "--eval-episodes", "1", "--out", "runs/b/seed_3", "--quiet", cwd=tmp_path)
+    told("train", "--algo", "random", "--env", "CartPole-v1", "--seed", "3", "--steps", "100", "--eval-every", "50",
+         "--eval-episodes", "1", "--out", "other/a/seed_3", "--quiet", cwd=tmp_path)
+    subprocess.run([sys.executable, str(ROOT / "scripts/to_rrd.py"), "runs", "other", "--out", "all.rrd"], cwd=tmp_path, check=True, timeout=300)
+    named = "random/CartPole-v1/{}/seed_3"
+    expect = {
+        "live.rrd": [named.format("a")],  # the live stream names it as to_rrd does
+        "all.rrd": ["runs/" + named.format("a"), "other/" + named.format("a"), named.format("b")],
+    }
+    for rrd, runs in expect.items():
         verify = subprocess.run([RERUN, "rrd", "verify", rrd], cwd=tmp_path, capture_output=True, text=True, timeout=300)
         assert verify.returncode == 0, verify.stdout + verify.stderr
         printed = subprocess.run([RERUN, "rrd", "print", rrd], cwd=tmp_path, capture_output=True, text=True, timeout=300).stdout
-        if runs is None:
-            assert "/eval/return" in printed and "/train/episode_return" in printed
-        for r in runs or []:
+        if rrd == "live.rrd":
+            assert "/train/episode_return" in printed
+        for r in runs:
             assert f"runs/{r}/eval/return" in printed, printed[:2000]
+    printed = subprocess.run([RERUN, "rrd", "print", "all.rrd"], cwd=tmp_path, capture_output=True, text=True, timeout=300).stdout
+    assert f" /runs/{named.format('a')}/" not in printed  # the shared name is not used bare
+
+
+def test_to_rrd_names_are_unique_wherever_the_runs_come_from():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import to_rrd
+
+    found = [(Path("x/quick"), None, "t/E/a/seed_0"), (Path("y/fresh"), None, "t/E/a/seed_0"), (Path("z/quick"), None, "t/E/a/seed_0"),
+             (Path("x/quick"), None, "t/E/b/seed_0")]
+    assert to_rrd.unique_names(found) == ["quick/t/E/a/seed_0_1", "fresh/t/E/a/seed_0", "quick/t/E/a/seed_0_2", "t/E/b/seed_0"]

@@ -36,3 +36,12 @@ def test_no_told_harness_module_imports_torch_or_the_extension(tmp_path):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert {"told_harness.runs", "told_harness.stats", "told_harness.plots", "told_harness.claims", "told_harness.rerun_sink"} <= set(got["modules"])
     assert got["heavy"] == [], f"told_harness imported {got['heavy'][:5]}"
+
+
+def test_rliable_imports_in_the_main_environment():
+    """`from rliable import library` as a user writes it, in a fresh interpreter, with no shim
+    (the pins in scripts/requirements.txt keep arch and pandas importable together)."""
+    code = "from rliable import library, metrics; import numpy as np; print(library.get_interval_estimates({'a': np.ones((4, 1))}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=10)[0]['a'][0])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert float(out.stdout.strip()) == 1.0

@@ -10,7 +10,8 @@ Two uses share the logging code here:
 - after the fact, `scripts/to_rrd.py` replays finished run folders (run.json, eval.csv,
   train.jsonl) through the same functions into one recording.
 
-Each run is an entity tree `runs/<run name>/...`: `eval/return` (mean over the evaluation's
+Each run is an entity tree `runs/<algo>/<env>/<variant>/seed_<N>/...` (`run_name`; the same
+name live and replayed): `eval/return` (mean over the evaluation's
 episodes) with `eval/return_min` and `eval/return_max`, and `train/<metric>` for every numeric
 training metric. Every value is logged on the shared `env_step` timeline (runs overlay) and on
 the run's own timeline, named after the run.
@@ -29,12 +30,21 @@ import rerun as rr
 EVAL_FIELDS = {"reward": "eval/return", "reward_min": "eval/return_min", "reward_max": "eval/return_max", "reward_std": "eval/return_std"}
 
 
-def run_name(header: dict) -> str:
-    """`algo/env/seed_N` from a run header (run.json)."""
+def variant_of(run_dir: Path) -> str:
+    """The variant a run folder belongs to: the folder holding it when it is called `seed_<...>`
+    (a sweep's `<out>/<variant>/seed_N`), else its own name (told train's rule for live streams)."""
+    p = Path(run_dir).resolve()
+    return (p.parent.name if p.name.startswith("seed_") else p.name) or "run"
+
+
+def run_name(header: dict, run_dir: Path | None = None) -> str:
+    """`algo/env/variant/seed_N` from a run header (run.json) and its folder (variant: see
+    `variant_of`; without a folder, the header's preset)."""
     c = header.get("config", {})
     algo = c.get("algo") or header.get("algo", "run")
     env = str(c.get("env") or header.get("env", "env")).replace(":", "_")
-    return f"{algo}/{env}/seed_{header.get('seed', c.get('seed', 0))}"
+    variant = variant_of(run_dir) if run_dir is not None else str(c.get("preset") or header.get("preset") or "run")
+    return f"{algo}/{env}/{variant}/seed_{header.get('seed', c.get('seed', 0))}"
 
 
 class RunLogger:
@@ -90,8 +100,8 @@ class RunLogger:
 
 
 def run_name_of(run_dir: Path) -> str:
-    """A run folder's name from its run.json."""
-    return run_name(json.loads((Path(run_dir) / "run.json").read_text()))
+    """A run folder's name from its run.json and its place (see `run_name`)."""
+    return run_name(json.loads((Path(run_dir) / "run.json").read_text()), run_dir)
 
 
 def log_run_folder(rec: rr.RecordingStream, run_dir: Path, name: str | None = None) -> RunLogger:
@@ -99,7 +109,7 @@ def log_run_folder(rec: rr.RecordingStream, run_dir: Path, name: str | None = No
     from told_harness.runs import read_eval, read_train  # here: the live sink runs without the package
 
     header = json.loads((run_dir / "run.json").read_text())
-    log = RunLogger(rec, name or run_name(header))
+    log = RunLogger(rec, name or run_name(header, run_dir))
     log.header(header)
     if (run_dir / "eval.csv").exists():
         for row in read_eval(run_dir / "eval.csv"):

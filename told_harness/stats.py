@@ -27,23 +27,10 @@ def bootstrap_band(values: np.ndarray, rng: np.random.Generator, n: int = REPS) 
 
 
 def _rliable():
-    """rliable's library and metrics. rliable 1.2 needs arch<8, whose import calls pandas 3's
-    `deprecate_kwarg` in the pandas-2 form (old, new name); the wrapper maps that call for the
-    duration of the import only."""
-    import pandas.util._decorators as dec
+    """rliable's library and metrics (imported on first use: the figures need them, the run
+    readers do not)."""
+    from rliable import library, metrics
 
-    orig = dec.deprecate_kwarg
-
-    def compat(*args, **kwargs):
-        if args and isinstance(args[0], str):
-            return orig(FutureWarning, *args, **kwargs)
-        return orig(*args, **kwargs)
-
-    dec.deprecate_kwarg = compat
-    try:
-        from rliable import library, metrics
-    finally:
-        dec.deprecate_kwarg = orig
     return library, metrics
 
 

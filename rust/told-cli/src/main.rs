@@ -166,7 +166,17 @@ enum Command {
         /// Run on this Ray cluster instead (`local`: start a local Ray instance).
         #[arg(long, value_name = "ADDRESS")]
         ray: Option<String>,
-        /// List the runs and what would happen to each; run nothing.
+        /// Where the runs compute: `cpu` (told train's default), `cuda` (every GPU libtorch sees,
+        /// each run given `--device cuda:<i>` as a GPU has room: a spec's `runs_per_gpu` runs
+        /// share one, default 1), or `auto` (cuda when a GPU is present, else cpu). With --ray,
+        /// each task asks Ray for 1/runs_per_gpu of a GPU (`auto`: when the cluster has GPUs).
+        #[arg(long, default_value = "cpu", value_name = "cpu|cuda|auto")]
+        device: String,
+        /// With --device cuda or auto: use these many GPUs (cuda:0 .. cuda:N-1) instead of
+        /// those libtorch sees (for --dry-run on a machine without them, or to leave some free).
+        #[arg(long, value_name = "N")]
+        gpus: Option<usize>,
+        /// List the runs and what would happen to each (and the GPU each would start on); run nothing.
         #[arg(long)]
         dry_run: bool,
         /// Print each run as a JSON line: spec, variant, setting, variant_label, seed, label, dir
@@ -458,11 +468,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes, until };
             train_cmd(&run, &out, &how, quiet, rerun.as_ref())
         }
-        Command::Sweep { specs, profile, verify, evals, sample, verify_out, jobs, ray, dry_run, status, rerun, rerun_connect } => {
+        Command::Sweep { specs, profile, verify, evals, sample, verify_out, jobs, ray, device, gpus, dry_run, status, rerun, rerun_connect } => {
             let rerun = stream::Target::from_args(rerun.then(|| PathBuf::from("run.rrd")), rerun_connect)?;
             if verify {
-                if status || dry_run || ray.is_some() || rerun.is_some() {
-                    bail!("--verify reruns on the local pool and streams nothing: drop --status, --dry-run, --ray and --rerun");
+                if status || dry_run || ray.is_some() || rerun.is_some() || device != "cpu" {
+                    bail!("--verify reruns on the local pool, on the CPU, and streams nothing: drop --status, --dry-run, --ray, --device and --rerun");
                 }
                 let profile = profile.unwrap_or(sweep::Profile::Quick);
                 let out = verify_out.or_else(|| (profile == sweep::Profile::Quick).then(|| PathBuf::from("results/verify")));
@@ -473,7 +483,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if status {
                 return sweep::status_cmd(&specs, profile);
             }
-            let opts = sweep::RunOptions { jobs: jobs.unwrap_or_else(cores), ray: ray.as_deref(), rerun: rerun.as_ref(), dry_run };
+            sweep::Placement::resolve(&device, Some(1), 1)?; // a bad --device value: its message
+            // With --ray the cluster's GPUs count, not this machine's: the driver resolves the device.
+            let placement = match &ray {
+                Some(_) => sweep::Placement::Cpu,
+                None => {
+                    let available = if gpus.is_some() || device == "cpu" { 0 } else { tch::Cuda::device_count().max(0) as usize };
+                    sweep::Placement::resolve(&device, gpus, available)?
+                }
+            };
+            if device == "auto" && placement == sweep::Placement::Cpu && ray.is_none() {
+                eprintln!("==> --device auto: no CUDA device here, the runs go on the CPU");
+            }
+            let opts = sweep::RunOptions { jobs: jobs.unwrap_or_else(cores), ray: ray.as_deref(), rerun: rerun.as_ref(), dry_run, placement, device: &device };
             sweep::sweep_cmd(&specs, profile, &opts)
         }
         Command::Regress { spec, out, jobs, only } => regress::regress_cmd(&spec, out, jobs.unwrap_or_else(cores), &only),
@@ -759,7 +781,7 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
     }
     // The rerun sink starts before the run folder is touched: a sink that cannot start fails here.
     let sink = match rerun {
-        Some(t) => Some(stream::start(t, &format!("{}/{}/seed_{}", agent.name(), run.env.replace(':', "_"), run.seed))?),
+        Some(t) => Some(stream::start(t, &stream::run_name(agent.name(), &run.env, out, run.seed))?),
         None => None,
     };
     let mut writer = RunWriter::create(out, header, resume).with_context(|| format!("opening the run folder {}", out.display()))?;

@@ -1,9 +1,13 @@
 """The Ray driver of `told sweep --ray ADDRESS` (run as `python -c <this> REQUEST.json`).
 
-REQUEST.json: {"address": "local" | a Ray address, "cwd": dir, "jobs": [{"label", "argv", "log"}]}.
-Each job is one Ray task needing one CPU that runs `argv` (a `told train` command) in `cwd`
-with its output in `log`; the cluster's nodes must see `cwd` and the binary at the same paths
-(a shared file system, or a single machine). Exits 1 when any run failed.
+REQUEST.json: {"address": "local" | a Ray address, "cwd": dir, "device": "cpu" | "cuda" | "auto",
+"jobs": [{"label", "argv", "log", "gpu_share"}]}. Each job is one Ray task needing one CPU that
+runs `argv` (a `told train` command) in `cwd` with its output in `log`; the cluster's nodes must
+see `cwd` and the binary at the same paths (a shared file system, or a single machine, or the
+same `pip install` on each). On GPUs (`cuda`, or `auto` when the cluster has any) each task also
+asks for `gpu_share` of a GPU (fractional: 1/runs_per_gpu, so Ray packs several runs on one) and
+runs with `--device cuda`: Ray sets CUDA_VISIBLE_DEVICES to the GPU it gave the task. Exits 1
+when any run failed, 2 when `cuda` was asked of a cluster without GPUs.
 """
 
 import json
@@ -28,8 +32,22 @@ def run(job, cwd):
     return job["label"], rc, time.time() - t0
 
 
-print(f"==> Ray: {len(req['jobs'])} runs on {ray.cluster_resources().get('CPU', 0):.0f} CPUs", file=sys.stderr, flush=True)
-pending = [run.remote(job, req["cwd"]) for job in req["jobs"]]
+resources = ray.cluster_resources()
+device = req.get("device", "cpu")
+on_gpu = device == "cuda" or (device == "auto" and resources.get("GPU", 0) > 0)
+if device == "cuda" and resources.get("GPU", 0) == 0:
+    print("told sweep --ray --device cuda: the Ray cluster has no GPUs; use --device cpu or auto", file=sys.stderr)
+    ray.shutdown()
+    sys.exit(2)
+where = f"{resources.get('GPU', 0):.0f} GPUs" if on_gpu else f"{resources.get('CPU', 0):.0f} CPUs"
+print(f"==> Ray: {len(req['jobs'])} runs on {where}", file=sys.stderr, flush=True)
+pending = []
+for job in req["jobs"]:
+    if on_gpu:
+        job = {**job, "argv": job["argv"] + ["--device", "cuda"]}
+        pending.append(run.options(num_gpus=float(job["gpu_share"])).remote(job, req["cwd"]))
+    else:
+        pending.append(run.remote(job, req["cwd"]))
 failed = 0
 n = 0
 while pending:

@@ -70,6 +70,7 @@ impl Check {
                 eval_episodes: self.eval_episodes,
                 action_repeat: None,
                 dir: out.join(&slug).join(format!("seed_{seed}")),
+                runs_per_gpu: 1,
             })
             .collect()
     }
@@ -184,7 +185,7 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
     }
     let all: Vec<Job> = checks.iter().flat_map(|c| c.jobs(&out)).collect();
     let t0 = std::time::Instant::now();
-    let outcomes = sweep::execute(&all, &RunOptions { jobs, ray: None, rerun: None, dry_run: false })?;
+    let outcomes = sweep::execute(&all, &RunOptions { jobs, ray: None, rerun: None, dry_run: false, placement: sweep::Placement::Cpu, device: "cpu" })?;
     let run_failures = sweep::report(&outcomes).err();
     let mut verdicts = Vec::new();
     for c in &checks {

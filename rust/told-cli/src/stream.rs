@@ -47,6 +47,22 @@ pub struct Sink {
     child: Child,
 }
 
+/// A run's name in a recording: `algo/env/variant/seed_N`, the variant being the folder that
+/// holds the run folder when that is called `seed_<...>` (a sweep's `<out>/<variant>/seed_N`),
+/// else the run folder's own name. `told_harness.rerun_sink.run_name` follows the same rule, so
+/// a live stream and `scripts/to_rrd.py` name a run alike.
+pub fn run_name(algo: &str, env: &str, out: &std::path::Path, seed: u64) -> String {
+    let abs = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
+    let own = abs.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let variant = if own.starts_with("seed_") {
+        abs.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+    } else {
+        own
+    };
+    let variant = if variant.is_empty() { "run".to_string() } else { variant };
+    format!("{algo}/{}/{variant}/seed_{seed}", env.replace(':', "_"))
+}
+
 /// Starts the sink for a recording called `name` (one entity tree per run inside it) and
 /// returns it with the pipe to write records into.
 pub fn start(target: &Target, name: &str) -> anyhow::Result<(Sink, ChildStdin)> {
@@ -84,5 +100,18 @@ impl Sink {
             bail!("the rerun sink failed ({status}); the run's files are complete");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_name;
+    use std::path::Path;
+
+    #[test]
+    fn a_run_is_named_by_algo_env_variant_and_seed() {
+        assert_eq!(run_name("tdmpc2", "Pendulum-v1", Path::new("results/fig5/mppi/seed_3"), 3), "tdmpc2/Pendulum-v1/mppi/seed_3");
+        assert_eq!(run_name("tdmpc2", "dmc:dog-run", Path::new("/tmp/x/my_run"), 0), "tdmpc2/dmc_dog-run/my_run/seed_0");
+        assert_ne!(run_name("random", "CartPole-v1", Path::new("a/seed_0"), 0), run_name("random", "CartPole-v1", Path::new("b/seed_0"), 0));
     }
 }

@@ -49,6 +49,9 @@ pub struct Params {
     pub out: Option<String>,
     /// What a reader of the figure must know about this profile (e.g. "10k steps, not 100k").
     pub note: Option<String>,
+    /// Runs that share one GPU under `told sweep --device cuda|auto` (default 1): each run takes
+    /// 1/N of a GPU, locally and as Ray's fractional `num_gpus`.
+    pub runs_per_gpu: Option<usize>,
 }
 
 impl Params {
@@ -65,6 +68,7 @@ impl Params {
             action_repeat: top.action_repeat.or(self.action_repeat),
             out: top.out.clone().or_else(|| self.out.clone()),
             note: top.note.clone().or_else(|| self.note.clone()),
+            runs_per_gpu: top.runs_per_gpu.or(self.runs_per_gpu),
         }
     }
 }
@@ -203,6 +207,8 @@ pub struct Job {
     pub eval_episodes: Option<usize>,
     pub action_repeat: Option<usize>,
     pub dir: PathBuf,
+    /// Runs sharing one GPU when the sweep runs on GPUs (the spec's `runs_per_gpu`).
+    pub runs_per_gpu: usize,
 }
 
 impl Job {
@@ -374,6 +380,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                         eval_episodes: p.eval_episodes,
                         action_repeat: p.action_repeat,
                         dir: out.join(&variant).join(format!("seed_{seed}")),
+                        runs_per_gpu: runs_per_gpu(&p)?,
                     };
                     if !skipped {
                         job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
@@ -384,6 +391,70 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
         }
     }
     Ok(out_jobs)
+}
+
+fn runs_per_gpu(p: &Params) -> anyhow::Result<usize> {
+    match p.runs_per_gpu {
+        Some(0) => bail!("runs_per_gpu = 0: a GPU holds at least one run (1, the default: one run a GPU)"),
+        Some(n) => Ok(n),
+        None => Ok(1),
+    }
+}
+
+/// Where a sweep's runs compute: `told sweep --device`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Placement {
+    /// Every run on the CPU (`told train`'s default device).
+    Cpu,
+    /// Runs on these many GPUs, `--device cuda:<i>` each, `runs_per_gpu` of a spec to a GPU.
+    Gpus(usize),
+}
+
+impl Placement {
+    /// `--device cpu | cuda | auto` with `--gpus N` (else the GPUs libtorch sees: `available`).
+    pub fn resolve(device: &str, gpus: Option<usize>, available: usize) -> anyhow::Result<Placement> {
+        let n = gpus.unwrap_or(available);
+        match device {
+            "cpu" => Ok(Placement::Cpu),
+            "cuda" if n == 0 => bail!("--device cuda: no CUDA device here (libtorch sees none); use --device cpu, or auto to take CUDA only when present"),
+            "cuda" => Ok(Placement::Gpus(n)),
+            "auto" => Ok(if n > 0 { Placement::Gpus(n) } else { Placement::Cpu }),
+            other => bail!("--device {other:?}: one of cpu, cuda, auto (a run's own device, cuda:N, is told train's --device)"),
+        }
+    }
+
+    /// What the sweep says about it.
+    pub fn describe(&self) -> String {
+        match self {
+            Placement::Cpu => "on the CPU".into(),
+            Placement::Gpus(n) => format!("on {n} GPU{}", if *n == 1 { "" } else { "s" }),
+        }
+    }
+}
+
+/// The GPU a run taking `share` of one goes to: the first whose load leaves room, or None (it
+/// waits for a run to end). `load[g]`: the shares of the runs on GPU g.
+pub fn place(load: &[f64], share: f64) -> Option<usize> {
+    load.iter().position(|l| l + share <= 1.0 + 1e-9)
+}
+
+/// What a job is given when each run starts in order and none has ended yet: `cuda:<g>` while
+/// the GPUs have room, None for the runs that wait (the first wave of the local pool, and what
+/// `--dry-run` shows).
+pub fn first_wave(jobs: &[&Job], gpus: usize, parallel: usize) -> Vec<Option<usize>> {
+    let mut load = vec![0.0; gpus];
+    let mut out = Vec::new();
+    let mut waiting = false;
+    for (k, job) in jobs.iter().enumerate() {
+        let share = 1.0 / job.runs_per_gpu as f64;
+        let g = if waiting || k >= parallel { None } else { place(&load, share) };
+        match g {
+            Some(g) => load[g] += share,
+            None => waiting = true, // the pool keeps the order: a run that waits holds back those after it
+        }
+        out.push(g);
+    }
+    out
 }
 
 /// What a job's folder says should happen.
@@ -436,6 +507,10 @@ pub struct RunOptions<'a> {
     pub rerun: Option<&'a Target>,
     /// List the jobs and their state; run nothing.
     pub dry_run: bool,
+    /// CPU or GPUs (`--device`).
+    pub placement: Placement,
+    /// `--device` as given (the Ray driver resolves `auto` against the cluster's GPUs).
+    pub device: &'a str,
 }
 
 /// Runs every job not yet complete; returns the outcomes of those it ran (skipped ones are
@@ -464,14 +539,24 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         }
     }
     let at = match opts.ray {
-        Some(a) => format!("on Ray ({a})"),
-        None => format!("{} at a time", opts.jobs),
+        Some(a) => format!("on Ray ({a}), --device {}", opts.device),
+        None => format!("{} at a time, {}", opts.jobs, opts.placement.describe()),
     };
     let blocked = if conflicts.is_empty() { String::new() } else { format!(", {} blocked by a different run", conflicts.len()) };
     eprintln!("==> {} runs: {done} complete, {resume} to resume, {} to start{blocked}; {at}", all.len(), todo.len() - resume);
     if opts.dry_run {
-        for (job, r) in &todo {
-            eprintln!("    {} {}: told {}", if *r { "resume" } else { "start " }, job.label, job.train_args(*r).join(" "));
+        let wave = match (opts.ray, opts.placement) {
+            (None, Placement::Gpus(n)) => first_wave(&todo.iter().map(|(j, _)| j).collect::<Vec<_>>(), n, opts.jobs.max(1)),
+            _ => vec![None; todo.len()],
+        };
+        for ((job, r), g) in todo.iter().zip(wave) {
+            let device = match (opts.ray, opts.placement, g) {
+                (None, Placement::Gpus(_), Some(g)) => format!(" --device cuda:{g} (1/{} of the GPU)", job.runs_per_gpu),
+                (None, Placement::Gpus(_), None) => " --device cuda:<the first GPU with room, when a run ends>".into(),
+                (Some(_), _, _) if opts.device != "cpu" => format!(" (on Ray: --device cuda with num_gpus {})", 1.0 / job.runs_per_gpu as f64),
+                _ => String::new(),
+            };
+            eprintln!("    {} {}: told {}{device}", if *r { "resume" } else { "start " }, job.label, job.train_args(*r).join(" "));
         }
         return Ok(conflicts);
     }
@@ -485,9 +570,13 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
     }
     let told = std::env::current_exe().context("the told binary's path")?;
+    let gpus = match opts.placement {
+        Placement::Gpus(n) => n,
+        Placement::Cpu => 0,
+    };
     let mut outcomes = match opts.ray {
-        None => run_local(&told, &todo, opts.jobs.max(1), opts.rerun),
-        Some(addr) => run_ray(&told, &todo, addr, opts.rerun)?,
+        None => run_local(&told, &todo, opts.jobs.max(1), gpus, opts.rerun),
+        Some(addr) => run_ray(&told, &todo, addr, opts.device, opts.rerun)?,
     };
     outcomes.extend(conflicts);
     Ok(outcomes)
@@ -518,11 +607,20 @@ fn finished(job: &Job) -> bool {
         .is_some_and(|h| h["status"] == "complete")
 }
 
-fn run_local(told: &Path, todo: &[(Job, bool)], parallel: usize, rerun: Option<&Target>) -> Vec<Outcome> {
-    let procs: Vec<Proc> = todo.iter().map(|(job, resume)| Proc { label: job.label.clone(), args: argv(job, *resume, rerun), log: log_path(job), note: if *resume { " (resuming)" } else { "" } }).collect();
+fn run_local(told: &Path, todo: &[(Job, bool)], parallel: usize, gpus: usize, rerun: Option<&Target>) -> Vec<Outcome> {
+    let procs: Vec<Proc> = todo
+        .iter()
+        .map(|(job, resume)| Proc {
+            label: job.label.clone(),
+            args: argv(job, *resume, rerun),
+            log: log_path(job),
+            note: if *resume { " (resuming)" } else { "" },
+            gpu_share: (gpus > 0).then(|| 1.0 / job.runs_per_gpu as f64),
+        })
+        .collect();
     let total = todo.len();
     let mut outcomes = Vec::new();
-    pool(told, &procs, parallel, |i, exited_ok, secs| {
+    pool_on(told, &procs, parallel, gpus, |i, exited_ok, secs| {
         let job = &todo[i].0;
         let ok = exited_ok && finished(job);
         outcomes.push(Outcome { job: job.clone(), ok, log: log_path(job) });
@@ -539,24 +637,49 @@ pub struct Proc {
     pub log: PathBuf,
     /// Said after the label when it starts.
     pub note: &'static str,
+    /// The share of one GPU it takes (`--device cuda:<g>` is added), or None: the CPU.
+    pub gpu_share: Option<f64>,
 }
 
-/// Runs the processes, `parallel` at a time, in order; `ended(index, exited with 0, seconds)`
-/// as each one ends (a process that cannot start ends at once, unsuccessfully).
-pub fn pool(told: &Path, procs: &[Proc], parallel: usize, mut ended: impl FnMut(usize, bool, f64)) {
-    let mut queue = procs.iter().enumerate();
-    let mut running: Vec<(Child, usize, Instant)> = Vec::new();
+/// Runs the processes on the CPU, `parallel` at a time, in order; `ended(index, exited with 0,
+/// seconds)` as each one ends (a process that cannot start ends at once, unsuccessfully).
+pub fn pool(told: &Path, procs: &[Proc], parallel: usize, ended: impl FnMut(usize, bool, f64)) {
+    pool_on(told, procs, parallel, 0, ended)
+}
+
+/// [`pool`] with `gpus` GPUs: a process with a `gpu_share` starts, in order, when a GPU has
+/// room for it ([`place`]) and runs with `--device cuda:<that GPU>`.
+pub fn pool_on(told: &Path, procs: &[Proc], parallel: usize, gpus: usize, mut ended: impl FnMut(usize, bool, f64)) {
+    let mut queue = procs.iter().enumerate().peekable();
+    let mut running: Vec<(Child, usize, Instant, Option<(usize, f64)>)> = Vec::new();
+    let mut load = vec![0.0; gpus];
     loop {
         while running.len() < parallel.max(1) {
-            let Some((i, p)) = queue.next() else { break };
+            let Some(&(i, p)) = queue.peek() else { break };
+            let gpu = match p.gpu_share {
+                Some(share) if gpus > 0 => match place(&load, share) {
+                    Some(g) => Some((g, share)),
+                    None => break, // waits for a GPU with room, and so do the runs after it
+                },
+                _ => None,
+            };
+            queue.next();
+            let mut args = p.args.clone();
+            if let Some((g, _)) = gpu {
+                args.extend(["--device".to_string(), format!("cuda:{g}")]);
+            }
             let spawned = std::fs::OpenOptions::new().create(true).append(true).open(&p.log).and_then(|f| {
                 let err = f.try_clone()?;
-                Command::new(told).args(&p.args).stdin(Stdio::null()).stdout(f).stderr(err).spawn()
+                Command::new(told).args(&args).stdin(Stdio::null()).stdout(f).stderr(err).spawn()
             });
             match spawned {
                 Ok(child) => {
-                    eprintln!("    start {}{}", p.label, p.note);
-                    running.push((child, i, Instant::now()));
+                    let on = gpu.map(|(g, _)| format!(" on cuda:{g}")).unwrap_or_default();
+                    eprintln!("    start {}{}{on}", p.label, p.note);
+                    if let Some((g, share)) = gpu {
+                        load[g] += share;
+                    }
+                    running.push((child, i, Instant::now(), gpu));
                 }
                 Err(e) => {
                     eprintln!("    FAILED to start {}: {e}", p.label);
@@ -565,7 +688,14 @@ pub fn pool(told: &Path, procs: &[Proc], parallel: usize, mut ended: impl FnMut(
             }
         }
         if running.is_empty() {
-            break;
+            if queue.peek().is_none() {
+                break;
+            }
+            // nothing running and the next run does not fit an empty GPU: cannot happen with shares <= 1
+            let (i, p) = queue.next().expect("peeked");
+            eprintln!("    FAILED to start {}: it needs more than one GPU", p.label);
+            ended(i, false, 0.0);
+            continue;
         }
         std::thread::sleep(Duration::from_millis(200));
         let mut k = 0;
@@ -573,7 +703,10 @@ pub fn pool(told: &Path, procs: &[Proc], parallel: usize, mut ended: impl FnMut(
             match running[k].0.try_wait() {
                 Ok(None) => k += 1,
                 status => {
-                    let (_, i, t0) = running.swap_remove(k);
+                    let (_, i, t0, gpu) = running.swap_remove(k);
+                    if let Some((g, share)) = gpu {
+                        load[g] -= share;
+                    }
                     ended(i, matches!(status, Ok(Some(s)) if s.success()), t0.elapsed().as_secs_f64());
                 }
             }
@@ -585,18 +718,24 @@ pub fn pool(told: &Path, procs: &[Proc], parallel: usize, mut ended: impl FnMut(
 /// directory (the cluster's nodes must see it and the binary at the same paths).
 const RAY_DRIVER: &str = include_str!("ray_driver.py");
 
-fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, rerun: Option<&Target>) -> anyhow::Result<Vec<Outcome>> {
-    let cwd = std::env::current_dir()?;
+/// The Ray driver's request: each job's argv, log and GPU share (the fraction of a GPU its
+/// task asks for when the sweep runs on GPUs; the driver resolves `device` against the cluster).
+pub fn ray_request(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, cwd: &Path, rerun: Option<&Target>) -> Value {
     let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
     let jobs: Vec<Value> = todo
         .iter()
         .map(|(job, resume)| {
             let mut a = vec![told.display().to_string()];
             a.extend(argv(job, *resume, rerun));
-            json!({"label": job.label, "argv": a, "log": abs(&log_path(job))})
+            json!({"label": job.label, "argv": a, "log": abs(&log_path(job)), "gpu_share": 1.0 / job.runs_per_gpu as f64})
         })
         .collect();
-    let request = json!({"address": address, "cwd": cwd, "jobs": jobs});
+    json!({"address": address, "cwd": cwd, "device": device, "jobs": jobs})
+}
+
+fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun: Option<&Target>) -> anyhow::Result<Vec<Outcome>> {
+    let cwd = std::env::current_dir()?;
+    let request = ray_request(told, todo, address, device, &cwd, rerun);
     let req_path = std::env::temp_dir().join(format!("told-ray-{}.json", std::process::id()));
     std::fs::write(&req_path, serde_json::to_vec(&request)?)?;
     let py = told_envs::pyscript::project_python();
@@ -736,6 +875,51 @@ anything = "goes"
 "#;
 
     #[test]
+    fn runs_are_placed_on_the_first_gpu_with_room_in_order() {
+        // two GPUs, half a GPU a run: two runs each, then the fifth waits
+        assert_eq!(place(&[0.0, 0.0], 0.5), Some(0));
+        assert_eq!(place(&[1.0, 0.5], 0.5), Some(1));
+        assert_eq!(place(&[1.0, 1.0], 0.5), None);
+        // a third of a GPU: three fit exactly (no float rounding keeps the third out)
+        assert_eq!(place(&[2.0 / 3.0], 1.0 / 3.0), Some(0));
+        let spec: Spec = toml::from_str(&SPEC.replace("steps = 3000", "steps = 3000\nruns_per_gpu = 2")).unwrap();
+        let quick = jobs(&spec, Profile::Quick).unwrap();
+        assert!(quick.iter().all(|j| j.runs_per_gpu == 2));
+        let mut five: Vec<&Job> = quick.iter().collect();
+        five.push(&quick[0]);
+        assert_eq!(first_wave(&five, 2, 8), vec![Some(0), Some(0), Some(1), Some(1), None]);
+        // the pool's own limit comes first: three at a time
+        assert_eq!(first_wave(&five, 2, 3), vec![Some(0), Some(0), Some(1), None, None]);
+        // one run a GPU (the default) on the full profile
+        let full = jobs(&spec, Profile::Full).unwrap();
+        assert_eq!(first_wave(&full.iter().take(3).collect::<Vec<_>>(), 2, 8), vec![Some(0), Some(1), None]);
+        let bad: Spec = toml::from_str(&SPEC.replace("steps = 3000", "steps = 3000\nruns_per_gpu = 0")).unwrap();
+        assert!(format!("{:#}", jobs(&bad, Profile::Quick).unwrap_err()).contains("runs_per_gpu = 0"));
+    }
+
+    #[test]
+    fn the_device_choice_resolves_against_the_gpus_present() {
+        assert_eq!(Placement::resolve("cpu", None, 4).unwrap(), Placement::Cpu);
+        assert_eq!(Placement::resolve("auto", None, 0).unwrap(), Placement::Cpu);
+        assert_eq!(Placement::resolve("auto", None, 2).unwrap(), Placement::Gpus(2));
+        assert_eq!(Placement::resolve("cuda", Some(3), 0).unwrap(), Placement::Gpus(3));
+        assert!(Placement::resolve("cuda", None, 0).unwrap_err().to_string().contains("no CUDA device"));
+        assert!(Placement::resolve("gpu", None, 1).unwrap_err().to_string().contains("one of cpu, cuda, auto"));
+    }
+
+    #[test]
+    fn ray_tasks_ask_for_a_fraction_of_a_gpu() {
+        let spec: Spec = toml::from_str(&SPEC.replace("steps = 3000", "steps = 3000\nruns_per_gpu = 4")).unwrap();
+        let todo: Vec<(Job, bool)> = jobs(&spec, Profile::Quick).unwrap().into_iter().map(|j| (j, false)).collect();
+        let req = ray_request(Path::new("/bin/told"), &todo, "local", "auto", Path::new("/w"), None);
+        assert_eq!(req["device"], "auto");
+        assert_eq!(req["jobs"].as_array().unwrap().len(), 4);
+        assert!(req["jobs"].as_array().unwrap().iter().all(|j| j["gpu_share"] == 0.25));
+        assert_eq!(req["jobs"][0]["argv"][0], "/bin/told");
+        assert_eq!(req["jobs"][0]["log"], "/w/results/x/mppi/seed_0/sweep.log");
+    }
+
+    #[test]
     fn jobs_cover_settings_and_seeds_per_profile() {
         let spec: Spec = toml::from_str(SPEC).unwrap();
         let full = jobs(&spec, Profile::Full).unwrap();
@@ -870,7 +1054,7 @@ anything = "goes"
         }
         // Such a folder is reported as a failed run; it does not stop the sweep's other runs.
         let other = Job { dir: dir.join("other"), ..job.clone() };
-        let out = execute(&[job.clone(), other], &RunOptions { jobs: 1, ray: None, rerun: None, dry_run: true }).unwrap();
+        let out = execute(&[job.clone(), other], &RunOptions { jobs: 1, ray: None, rerun: None, dry_run: true, placement: Placement::Cpu, device: "cpu" }).unwrap();
         assert_eq!(out.len(), 1);
         assert!(!out[0].ok && out[0].job.dir == job.dir);
         std::fs::remove_dir_all(&dir).unwrap();

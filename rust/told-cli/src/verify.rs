@@ -155,7 +155,7 @@ pub fn verify_cmd(specs: &[PathBuf], profile: Profile, opts: &VerifyOptions<'_>)
             let mut args = rerun.train_args(false);
             let until = c.rows.last().map_or(0, |r| r.step);
             args.extend(["--until".into(), until.to_string(), "--threads".into(), "1".into()]);
-            Proc { label: c.job.label.clone(), args, log: tmp.join(format!("{i}.log")), note: "" }
+            Proc { label: c.job.label.clone(), args, log: tmp.join(format!("{i}.log")), note: "", gpu_share: None }
         })
         .collect();
     eprintln!(

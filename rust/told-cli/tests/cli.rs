@@ -367,3 +367,46 @@ fn told_zero_without_a_preset_uses_the_zero_preset() {
     assert_eq!(head["config"]["agent"]["gumbel_value_scale"], 0.02);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_sweep_places_runs_on_gpus_as_they_have_room() {
+    let dir = tmp("gpu-placement");
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("gpus.toml");
+    let runs = dir.join("runs");
+    std::fs::write(
+        &spec,
+        format!("name = \"gpus\"\n[run]\nalgos = [\"random\"]\ntasks = [\"CartPole-v1\"]\npreset = \"cpu\"\nseeds = [0, 1, 2, 3, 4]\nsteps = 10\nruns_per_gpu = 2\nout = \"{}\"\n", runs.display()),
+    )
+    .unwrap();
+    let s = spec.to_str().unwrap();
+    // two GPUs (given: this machine need not have them), two runs a GPU: the fifth waits
+    let o = told(&["sweep", s, "--dry-run", "--device", "cuda", "--gpus", "2", "--jobs", "8"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("8 at a time, on 2 GPUs"), "{err}");
+    let given: Vec<&str> = err.lines().filter(|l| l.contains("seed_")).map(|l| l.rsplit_once("--quiet").unwrap().1.trim()).collect();
+    assert_eq!(
+        given,
+        [
+            "--device cuda:0 (1/2 of the GPU)",
+            "--device cuda:0 (1/2 of the GPU)",
+            "--device cuda:1 (1/2 of the GPU)",
+            "--device cuda:1 (1/2 of the GPU)",
+            "--device cuda:<the first GPU with room, when a run ends>",
+        ],
+        "{err}"
+    );
+    // auto: CUDA when present, else the CPU, said so
+    let o = told(&["sweep", s, "--dry-run", "--device", "auto"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("no CUDA device here, the runs go on the CPU") || err.contains("GPU"), "{err}");
+    if err.contains("on the CPU") {
+        assert!(!err.contains("--device cuda"), "{err}");
+    }
+    let o = told(&["sweep", s, "--dry-run", "--device", "gpu"]);
+    assert!(!o.status.success() && stderr(&o).contains("one of cpu, cuda, auto"), "{}", stderr(&o));
+    assert!(!runs.exists(), "nothing ran");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

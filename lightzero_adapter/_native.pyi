@@ -163,3 +163,6 @@ class RunWriter:
         """Appends one record of training metrics to ``train.jsonl``."""
     def finish(self, status: str = "complete") -> None:
         """Ends the run: status, end time, ``wall_s``, ``peak_rss_mib``; releases the lock."""
+
+def cli(argv: list[str]) -> int:
+    """The ``told`` command line on ``argv`` (the program name first), in this process; the exit status."""

@@ -71,7 +71,7 @@ print_env() {
   local shown=${1:-$venv}
   cat <<EOF
 export VIRTUAL_ENV="$shown"
-export PATH="$shown/bin:$target/release:\$PATH"
+export PATH="$target/release:$shown/bin:\$PATH"
 export CARGO_TARGET_DIR="$target"
 export LIBTORCH_USE_PYTORCH=1
 export TOLD_VENV="$venv"

@@ -27,9 +27,10 @@ else:
 @ray.remote(num_cpus=1)
 def run(job, cwd):
     t0 = time.time()
+    node = ray.get_runtime_context().get_node_id()
     with open(job["log"], "ab") as log:
         rc = subprocess.run(job["argv"], cwd=cwd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT).returncode
-    return job["label"], rc, time.time() - t0
+    return job["label"], rc, time.time() - t0, node
 
 
 resources = ray.cluster_resources()
@@ -52,9 +53,9 @@ failed = 0
 n = 0
 while pending:
     ready, pending = ray.wait(pending, num_returns=1)
-    label, rc, secs = ray.get(ready[0])
+    label, rc, secs, node = ray.get(ready[0])
     n += 1
     failed += rc != 0
-    print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({secs:.0f} s, on Ray)", file=sys.stderr, flush=True)
+    print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({secs:.0f} s, on Ray node {node[:12]})", file=sys.stderr, flush=True)
 ray.shutdown()
 sys.exit(1 if failed else 0)

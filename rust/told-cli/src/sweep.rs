@@ -569,7 +569,7 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
         }
         std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
     }
-    let told = std::env::current_exe().context("the told binary's path")?;
+    let told = crate::told_exe()?;
     let gpus = match opts.placement {
         Placement::Gpus(n) => n,
         Placement::Cpu => 0,

@@ -165,7 +165,7 @@ pub fn verify_cmd(specs: &[PathBuf], profile: Profile, opts: &VerifyOptions<'_>)
         opts.evals,
         opts.jobs
     );
-    let told = std::env::current_exe().context("the told binary's path")?;
+    let told = crate::told_exe()?;
     let mut verdicts: Vec<Option<Verdict>> = vec![None; checks.len()];
     pool(&told, &procs, opts.jobs, |i, ok, secs| {
         let rerun = read_eval_csv(&tmp.join(i.to_string()).join("eval.csv")).unwrap_or_default();

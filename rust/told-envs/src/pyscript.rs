@@ -8,8 +8,13 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-/// The project's Python: `$TOLD_VENV/bin/python`, else `$VIRTUAL_ENV/bin/python`, else `python3`.
+/// The project's Python: `$TOLD_PYTHON` (an interpreter; the `told` console script of a pip
+/// install sets it to its own), else `$TOLD_VENV/bin/python`, else `$VIRTUAL_ENV/bin/python`,
+/// else `python3`.
 pub fn project_python() -> PathBuf {
+    if let Some(p) = std::env::var_os("TOLD_PYTHON").filter(|v| !v.is_empty()) {
+        return PathBuf::from(p);
+    }
     for var in ["TOLD_VENV", "VIRTUAL_ENV"] {
         if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
             return Path::new(&v).join("bin").join("python");

@@ -22,5 +22,15 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(agent::config_keys, m)?)?;
     m.add_function(wrap_pyfunction!(agent::preset_config, m)?)?;
     m.add_class::<results::RunWriter>()?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
     Ok(())
+}
+
+/// The `told` command line on `argv` (the program name first), in this process: what the
+/// package's `told` console script (`lightzero_adapter.cli`) runs. Returns the exit status.
+/// The GIL is released for the whole command (runs and sweeps take minutes to hours).
+#[pyfunction]
+fn cli(py: Python<'_>, argv: Vec<String>) -> u8 {
+    let args: Vec<std::ffi::OsString> = argv.into_iter().map(Into::into).collect();
+    py.detach(|| told_cli::main_with_args(args))
 }

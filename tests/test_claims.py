@@ -340,6 +340,24 @@ def test_faster_compares_our_runs_with_other_runs_at_equal_env_steps(tmp_path):
     assert "| theirs (other runs) | 0-3 | 1 incomplete |" in report
 
 
+def test_context_runs_of_other_steps_are_drawn_but_leave_our_final_window_alone(tmp_path):
+    steps = [0, 250, 500, 750, 1000]
+    plot = '[plot]\n[[plot.runs]]\nlabel = "tuning seeds"\ndir = "old"\ncompare = false\n'
+    spec = make_spec(tmp_path, {"ours": {s: {"steps": steps, "returns": [10, 100, 150, 190, 200]} for s in range(3)}}, extra_toml=plot)
+    for s in range(2):  # evaluations every 200: no step in common with ours but 0
+        write_run(tmp_path / "old" / f"seed_{s}", s, [0, 200, 400, 600, 800], [10, 50, 80, 90, 100])
+    report = claims.write_report([spec], {spec.slug: tmp_path / "f.png"}, tmp_path / "README.md", "full", root=tmp_path)
+    # ours keep their own window (the last 3 evaluations) and IQM; the context runs are listed, not compared
+    assert "Final window: the mean of the evaluations at 500, 750 and 1,000 env steps" in report, report
+    assert "| ours | 0-2 | — | 1,000 | 180.0 [180.0, 180.0] |" in report, report
+    assert "| tuning seeds (other runs) | 0, 1 | — | 800 | — (context, not compared) |" in report, report
+    # the same entry without compare = false shares a window with ours: none is left but step 0
+    compared = make_spec(tmp_path, {"ours": {s: {"steps": steps, "returns": [10, 100, 150, 190, 200]} for s in range(3)}},
+                         extra_toml=plot.replace("compare = false\n", ""))
+    report = claims.write_report([compared], {compared.slug: tmp_path / "f.png"}, tmp_path / "README2.md", "full", root=tmp_path)
+    assert "| ours | 0-2 | — | 1,000 | — |" in report, report
+
+
 # --------------------------------------------------------------------------------------------
 # The specs' own claims
 

@@ -466,16 +466,16 @@ def figure_section(s: Spec, root: Path, profile: str, figure: str, current: str 
     extras = extra_runs(s, root, left_out=extra_left)
     shown = list(s.variants) + extras
     ours = {id(v) for v in s.variants}
-    w = common_window(shown, s.final_from)
+    w = common_window([v for v in shown if v.compared], s.final_from)
     if shown:
-        iqm = iqm_with_ci({str(i): v.final(w.steps) for i, v in enumerate(shown)}) if w else {}
+        iqm = iqm_with_ci({str(i): v.final(w.steps) for i, v in enumerate(shown) if v.compared}) if w else {}
         text += "| variant | seeds | left out | last step | final IQM [95% CI] | best mean eval |\n|---|---|---|---|---|---|\n"
         for i, v in enumerate(shown):
             key = str(i)
             label = v.label if id(v) in ours else f"{v.label} (other runs)"
             lo = Counter(k for _, k, _ in v.left_out)
             left = ", ".join(f"{n} {'incomplete' if k == 'incomplete' else 'outside the spec'}" for k, n in sorted(lo.items())) or "—"
-            final = _ci(iqm[key]) if key in iqm else "—"
+            final = _ci(iqm[key]) if key in iqm else ("— (context, not compared)" if not v.compared else "—")
             text += f"| {label} | {fmt_seeds(v.seeds)} | {left} | {v.steps[-1]:,.0f} | {final} | {v.mean().max():.1f} |\n"
         text += f"\nFinal window: {w.describe()}.\n\n"
     else:

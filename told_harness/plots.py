@@ -265,7 +265,7 @@ def draw_spec(spec: Spec, root: Path = Path(".")) -> Layout:
     if not spec.variants:
         ax.text(0.5, 0.5, "no runs yet", transform=ax.transAxes, ha="center", va="center", color="grey")
     # Ours, then the other harnesses' runs (their final IQM over their own seeds and steps).
-    panel = {v.name: v for v in spec.variants} | {f"extra:{v.label}": v for v in extras}
+    panel = {v.name: v for v in spec.variants} | {f"extra:{v.label}": v for v in extras if v.compared}
     iqm = iqm_with_ci({k: v.final() for k, v in panel.items()})
     names = [k for k in panel if k in iqm]
     for i, n in enumerate(names):

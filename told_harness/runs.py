@@ -152,6 +152,9 @@ class Variant:
     #: The evaluation steps `final()` averages when given none (set by `load_runs` and
     #: `extra_runs` to the window all of a figure's runs have); None: this variant's own window.
     window: np.ndarray | None = None
+    #: False for `[[plot.runs]]` drawn for context only (`compare = false`: other steps, other
+    #: settings): no final-return panel, no window shared with the figure's runs.
+    compared: bool = True
 
     @property
     def n(self) -> int:
@@ -416,17 +419,26 @@ def extra_runs(spec: Spec, root: Path = Path("."), left_out: list[tuple[str, str
 
     When there are any, sets the final window of the spec's variants and of these to the
     evaluations all of them have (`spec.window`): a panel of their final returns then compares
-    them at equal env steps."""
+    them at equal env steps. An entry with `compare = false` (context: runs of other lengths or
+    settings, such as the tuning seeds' runs) is drawn only: it takes no part in that window and
+    keeps its own (`Variant.compared` is False)."""
     out = []
+    compared = []
     for extra in spec.plot.get("runs", []):
         d = root / extra["dir"]
         if any(d.glob("seed_*")):
             dirs = [(d, extra["label"])]
         else:
             dirs = [(p, f"{extra['label']}: {p.name}") for p in sorted(d.glob("*")) if p.is_dir() and any(p.glob("seed_*"))]
-        out += [v for p, label in dirs if (v := load_variant(p, p.name, label, left_out=left_out))]
-    if out:
-        _set_window(spec, list(spec.variants) + out)
+        loaded = [v for p, label in dirs if (v := load_variant(p, p.name, label, left_out=left_out))]
+        if not extra.get("compare", True):
+            for v in loaded:
+                v.compared = False
+        else:
+            compared += loaded
+        out += loaded
+    if compared:
+        _set_window(spec, list(spec.variants) + compared)
     return out
 
 

@@ -128,6 +128,13 @@ enum Command {
         /// Also stream them live to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
         #[arg(long, value_name = "ADDR")]
         rerun_connect: Option<String>,
+        /// At every evaluation, also record what the search and the model saw at each step,
+        /// set against the episodes' true discounted returns, into the run folder's probe.jsonl
+        /// (told-zero and told; one line per evaluation: value error, prior and search-policy
+        /// entropy, visits, Q gap, reward and next-latent prediction error, over each episode
+        /// and its last 20 steps, and how each episode ended). It changes none of the run's numbers.
+        #[arg(long)]
+        probe: bool,
         #[command(flatten)]
         env_opts: EnvArgs,
     },
@@ -224,6 +231,10 @@ enum Command {
         /// shapes fail when the checkpoint is loaded.
         #[arg(long = "set", value_name = "KEY=VALUE", num_args = 1..)]
         set: Vec<String>,
+        /// Also write the episodes' probe record (what `told train --probe` writes per
+        /// evaluation) as one JSON line to this file (told-zero and told).
+        #[arg(long, value_name = "FILE.jsonl")]
+        probe: Option<PathBuf>,
     },
     /// List the config presets, or print a preset's resolved config.
     Presets {
@@ -458,7 +469,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Envs { native } => list_envs(native),
         Command::Rollout { env, seed, steps, policy, jsonl, env_opts } => rollout(&env, seed, steps, policy, jsonl, &env_opts.options()?),
-        Command::Train { algo, env, seed, steps, preset, set, until, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, env_opts } => {
+        Command::Train { algo, env, seed, steps, preset, set, until, eval_every, eval_episodes, device, threads, out, resume, extend, previous_checkpoint, checkpoint_minutes, quiet, rerun, rerun_connect, probe, env_opts } => {
             let rerun = stream::Target::from_args(rerun, rerun_connect)?;
             let preset = preset.unwrap_or_else(|| default_preset(algo.name()).to_string());
             let cfg = run_config(&preset, eval_every, eval_episodes, &set, steps)?;
@@ -484,7 +495,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 bail!("--checkpoint-minutes must be a number of minutes >= 0 (0: no wall-time checkpoints), got {checkpoint_minutes}");
             }
             let run = RunSpec { algo, env, env_opts: env_opts.options()?, seed, steps, preset, cfg, device };
-            let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes, until };
+            let how = Resume { resume, extend, previous_checkpoint, checkpoint_minutes, until, probe };
             train_cmd(&run, &out, &how, quiet, rerun.as_ref())
         }
         Command::Sweep { specs, profile, verify, evals, sample, verify_out, jobs, ray, device, gpus, dry_run, status, rerun, rerun_connect } => {
@@ -518,7 +529,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             sweep::sweep_cmd(&specs, profile, &opts)
         }
         Command::Regress { spec, out, jobs, only } => regress::regress_cmd(&spec, out, jobs.unwrap_or_else(cores), &only),
-        Command::Eval { checkpoint, episodes, seed, device, set } => eval_cmd(&checkpoint, episodes, seed, &device, &set),
+        Command::Eval { checkpoint, episodes, seed, device, set, probe } => eval_cmd(&checkpoint, episodes, seed, &device, &set, probe.as_deref()),
         Command::Presets { name } => presets_cmd(name.as_deref()),
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, official_src, out } } => {
@@ -660,6 +671,8 @@ struct Resume {
     checkpoint_minutes: f64,
     /// `--until`: stop after the evaluation at this env step.
     until: Option<u64>,
+    /// `--probe`: probe.jsonl at every evaluation.
+    probe: bool,
 }
 
 /// Set by SIGINT / SIGTERM: the training loop stops at the next episode end, checkpointed.
@@ -814,6 +827,7 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
         identity: id,
         stop: Some(&STOP),
         until: how.until,
+        probe: how.probe,
         ..TrainOptions::new(run.steps, run.cfg.eval_every, run.cfg.eval_episodes, run.seed, run.cfg.checkpoint_every)
     };
     let mut progress = Progress::new(format!("{} {} seed {}", agent.name(), run.env, run.seed), run.steps, quiet);
@@ -845,7 +859,7 @@ fn train_cmd(run: &RunSpec, out: &std::path::Path, how: &Resume, quiet: bool, re
     }
 }
 
-fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &str, set: &[String]) -> anyhow::Result<()> {
+fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &str, set: &[String], probe: Option<&std::path::Path>) -> anyhow::Result<()> {
     let run_dir = if checkpoint.join("run.json").exists() { checkpoint.to_path_buf() } else { checkpoint.parent().map(PathBuf::from).unwrap_or_default() };
     let head: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(run_dir.join("run.json")).with_context(|| format!("{} is not a run folder or its checkpoint (no run.json)", checkpoint.display()))?,
@@ -884,7 +898,16 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
     let mut agent = build_agent(&run, env.as_ref())?;
     told_core::checkpoint::load_last(agent.as_mut(), &run_dir)?;
     let seeds: Vec<u64> = (0..episodes).map(|k| told_core::eval::eval_seed(seed, u64::MAX, k)).collect();
-    let returns = told_core::eval::evaluate(agent.as_mut(), &mut eval_envs, &seeds)?;
+    let returns = match probe {
+        Some(path) => {
+            let (returns, logs) = told_core::eval::evaluate_probed(agent.as_mut(), &mut eval_envs, &seeds)?;
+            let learner = agent.learner().expect("a probed agent has a learner");
+            let record = told_core::probe::evaluation_record(learner.env_steps(), &logs, learner.derived().discount, told_core::train::PROBE_TAIL);
+            told_core::results::append_line(path, &record)?;
+            returns
+        }
+        None => told_core::eval::evaluate(agent.as_mut(), &mut eval_envs, &seeds)?,
+    };
     let row = told_core::results::EvalRow::from_returns(0, seed, &returns, 0.0);
     println!(
         "{} on {}: mean {:.2}, std {:.2}, min {:.2}, max {:.2} over {} episodes",

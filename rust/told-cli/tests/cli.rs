@@ -410,3 +410,49 @@ fn a_sweep_places_runs_on_gpus_as_they_have_room() {
     assert!(!runs.exists(), "nothing ran");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `told train --probe` records one probe line per evaluation (every episode, its end and its
+/// value error against the true discounted return) and changes none of the run's numbers;
+/// `told eval --probe` writes the same record for a checkpoint.
+#[test]
+fn probe_records_every_evaluation_and_changes_no_number() {
+    let dir = tmp("probe");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["train", "--algo", "told-zero", "--env", "CartPole-v1", "--seed", "3", "--steps", "600", "--eval-every", "300", "--eval-episodes", "3", "--quiet"];
+        args.extend_from_slice(&["--set", "enc_dim=32", "mlp_dim=32", "latent_dim=16", "batch_size=32", "seed_steps=100"]);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        let o = told(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let plain = run("plain", &[]);
+    let probed = run("probed", &["--probe"]);
+    let rows = |d: &PathBuf| -> Vec<String> { std::fs::read_to_string(d.join("eval.csv")).unwrap().lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect() };
+    assert_eq!(rows(&plain), rows(&probed), "the probe must not change the evaluations");
+    assert_eq!(std::fs::read_to_string(plain.join("train.jsonl")).unwrap(), std::fs::read_to_string(probed.join("train.jsonl")).unwrap());
+    assert!(!plain.join("probe.jsonl").exists());
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(probed.join("probe.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.iter().map(|l| l["step"].as_u64().unwrap()).collect::<Vec<_>>(), vec![0, 300, 600]);
+    let returns: Vec<f64> = std::fs::read_to_string(probed.join("eval.csv")).unwrap().lines().skip(1).map(|l| l.split(',').nth(1).unwrap().parse().unwrap()).collect();
+    for (l, want) in lines.iter().zip(&returns) {
+        let eps = l["episodes"].as_array().unwrap();
+        assert_eq!(eps.len(), 3);
+        let mean = eps.iter().map(|e| e["return"].as_f64().unwrap()).sum::<f64>() / 3.0;
+        assert!((mean - want).abs() < 1e-9, "the probe's episodes are the evaluation's: {mean} vs {want}");
+        for e in eps {
+            // CartPole gives 1 a step: the return is the length, and an episode shorter than 500 terminated.
+            assert_eq!(e["return"].as_f64().unwrap(), e["length"].as_f64().unwrap());
+            assert_eq!(e["terminated"].as_bool().unwrap(), e["length"].as_u64().unwrap() < 500);
+            assert_eq!(e["final_obs"].as_array().unwrap().len(), 4);
+            assert!(e["all"]["root_value_err"].is_number() && e["tail"]["latent_err"].is_number(), "{e}");
+        }
+    }
+    let file = dir.join("eval_probe.jsonl");
+    let o = told(&["eval", "--checkpoint", probed.to_str().unwrap(), "--episodes", "2", "--probe", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rec: serde_json::Value = serde_json::from_str(std::fs::read_to_string(&file).unwrap().trim()).unwrap();
+    assert_eq!(rec["episodes"].as_array().unwrap().len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

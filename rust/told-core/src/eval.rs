@@ -1,9 +1,10 @@
 //! Evaluation (SPEC §4): deterministic actions on separate env instances, all episodes
 //! stepping together so the agent acts for all of them in one batched call per step.
 
-use told_envs::Env;
+use told_envs::{Action, Env};
 
 use crate::agent::Agent;
+use crate::probe::EpisodeLog;
 
 /// The seed of episode `episode` in evaluation number `eval_index` of the run seeded `run_seed`.
 ///
@@ -30,6 +31,22 @@ pub fn derive_seed(words: &[u64]) -> u64 {
 /// Runs one episode on each env (reset with the matching seed) to its end and returns
 /// the undiscounted returns, in env order.
 pub fn evaluate(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64]) -> crate::Result<Vec<f64>> {
+    evaluate_with(agent, envs, seeds, None)
+}
+
+/// [`evaluate`], and each episode's [`EpisodeLog`] from the agent's probe (an agent without
+/// one gives an error naming it). The returns are the ones [`evaluate`] gives: probing draws
+/// nothing the agent's acting reads.
+pub fn evaluate_probed(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64]) -> crate::Result<(Vec<f64>, Vec<EpisodeLog>)> {
+    if !agent.enable_probe() {
+        return Err(crate::Error::Config(format!("{} cannot be probed: --probe records a search's and a model's view, for told-zero and told", agent.name())));
+    }
+    let mut logs = vec![EpisodeLog::default(); envs.len()];
+    let returns = evaluate_with(agent, envs, seeds, Some(&mut logs))?;
+    Ok((returns, logs))
+}
+
+fn evaluate_with(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64], mut logs: Option<&mut [EpisodeLog]>) -> crate::Result<Vec<f64>> {
     assert_eq!(envs.len(), seeds.len(), "one seed per evaluation env");
     let mut obs: Vec<Vec<f32>> = Vec::with_capacity(envs.len());
     for (env, &seed) in envs.iter_mut().zip(seeds) {
@@ -44,14 +61,26 @@ pub fn evaluate(agent: &mut dyn Agent, envs: &mut [Box<dyn Env>], seeds: &[u64])
         // warm-start slot per env; the actions of finished envs are dropped.
         let batch: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
         let actions = agent.act(&batch, &t0, true)?;
-        for i in 0..n {
-            if done[i] {
-                continue;
-            }
+        let live: Vec<usize> = (0..n).filter(|&i| !done[i]).collect();
+        let before: Vec<Vec<f32>> = if logs.is_some() { live.iter().map(|&i| obs[i].clone()).collect() } else { Vec::new() };
+        for &i in &live {
             let step = envs[i].step(&actions[i])?;
             returns[i] += step.reward;
+            if let Some(logs) = logs.as_deref_mut() {
+                logs[i].rewards.push(step.reward);
+                logs[i].terminated = step.terminated;
+                logs[i].final_obs = step.obs.clone();
+            }
             obs[i] = step.obs;
             done[i] = step.terminated || step.truncated;
+        }
+        if let Some(logs) = logs.as_deref_mut() {
+            let prev: Vec<&[f32]> = before.iter().map(Vec::as_slice).collect();
+            let next: Vec<&[f32]> = live.iter().map(|&i| obs[i].as_slice()).collect();
+            let acts: Vec<Action> = live.iter().map(|&i| actions[i].clone()).collect();
+            for (k, p) in agent.probe(&live, &prev, &acts, &next)?.into_iter().enumerate() {
+                logs[live[k]].steps.push(p);
+            }
         }
         t0.fill(false);
     }

@@ -9,7 +9,7 @@
 //! | [`planner`] | MPPI ([`planner::mppi`]) and the batched tree search ([`planner::mcts`]) |
 //! | [`inference`] | the search's CPU path: a plain-Rust copy of the model ([`inference::FrozenModel`]), fused kernels |
 //! | [`buffer`] | the replay buffer: episodes, slices of H+1, n-step fields |
-//! | [`train`], [`eval`] | the training loop and evaluation |
+//! | [`train`], [`eval`], [`probe`] | the training loop and evaluation; what an evaluation's search and model saw |
 //! | [`results`], [`checkpoint`], [`lock`], [`progress`] | the run folder: run.json, eval.csv, train.jsonl, checksummed checkpoints, the writer's lock; the progress line |
 //! | [`draws`] | a tape of every random draw, for the tests against the official code |
 //! | [`flops`] | the matmul arithmetic the layers run, counted for the benchmarks |
@@ -30,6 +30,7 @@ pub mod lock;
 pub mod math;
 mod optim;
 pub mod planner;
+pub mod probe;
 pub mod progress;
 pub mod results;
 pub mod train;

@@ -220,6 +220,16 @@ impl RunWriter {
     }
 }
 
+/// Appends one JSON object as a line to `path` (created if missing); a line the machine did
+/// not finish writing is dropped when the run resumes.
+pub fn append_line(path: &Path, value: &Value) -> Result<(), ResultsError> {
+    let mut line = serde_json::to_string(value).expect("JSON values serialise");
+    line.push('\n');
+    let mut f = fs::OpenOptions::new().create(true).append(true).open(path).map_err(io_err(path))?;
+    f.write_all(line.as_bytes()).map_err(io_err(path))?;
+    f.flush().map_err(io_err(path))
+}
+
 fn read_json(path: &Path) -> Result<Value, ResultsError> {
     let text = fs::read_to_string(path).map_err(io_err(path))?;
     serde_json::from_str(&text).map_err(|e| ResultsError::Format { path: path.to_path_buf(), msg: e.to_string() })

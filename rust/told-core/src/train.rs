@@ -24,7 +24,7 @@ use told_envs::Env;
 
 use crate::agent::{Agent, Transition};
 use crate::checkpoint::{self, Which};
-use crate::eval::{derive_seed, eval_seed, evaluate};
+use crate::eval::{derive_seed, eval_seed, evaluate, evaluate_probed};
 use crate::progress::Progress;
 use crate::results::{EvalRow, RunWriter, read_eval_csv, write_atomic};
 
@@ -52,12 +52,16 @@ pub struct TrainOptions {
     /// evaluations exactly as the whole run makes them (the length, and all it schedules, is
     /// still `steps`). `None`: run to `steps`.
     pub until: Option<u64>,
+    /// Probe every evaluation (`told train --probe`): what the search and the model saw at
+    /// each step, set against the true discounted returns, one line per evaluation in the run
+    /// folder's `probe.jsonl` ([`crate::probe`]). It changes none of the run's numbers.
+    pub probe: bool,
 }
 
 impl TrainOptions {
     /// Options with no wall-time checkpoints, no identity and no stop flag.
     pub fn new(steps: u64, eval_every: u64, eval_episodes: usize, seed: u64, checkpoint_every: u64) -> Self {
-        TrainOptions { steps, eval_every, eval_episodes, seed, checkpoint_every, checkpoint_minutes: 0.0, identity: Value::Null, stop: None, until: None }
+        TrainOptions { steps, eval_every, eval_episodes, seed, checkpoint_every, checkpoint_minutes: 0.0, identity: Value::Null, stop: None, until: None, probe: false }
     }
 }
 
@@ -98,6 +102,11 @@ pub struct PhaseTimes {
     pub total: f64,
 }
 
+/// The run folder's probe records (`told train --probe`), one line per evaluation.
+pub const PROBE_FILE: &str = "probe.jsonl";
+/// The probe's tail: the last steps of each episode, averaged apart.
+pub const PROBE_TAIL: usize = 20;
+
 /// Runs `f`, adding its wall time to `acc`.
 fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     let t0 = std::time::Instant::now();
@@ -122,7 +131,6 @@ fn drop_partial_line(path: &Path) -> crate::Result<()> {
 fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
     let eval_path = run_dir.join("eval.csv");
     drop_partial_line(&eval_path)?;
-    drop_partial_line(&run_dir.join("train.jsonl"))?;
     if eval_path.exists() {
         let rows = read_eval_csv(&eval_path)?;
         let text = std::fs::read_to_string(&eval_path).unwrap_or_default();
@@ -137,14 +145,17 @@ fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
         }
         write_atomic(&eval_path, out.as_bytes())?;
     }
-    let train_path = run_dir.join("train.jsonl");
-    if let Ok(text) = std::fs::read_to_string(&train_path) {
-        let kept: String = text
-            .lines()
-            .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        write_atomic(&train_path, kept.as_bytes())?;
+    for name in ["train.jsonl", PROBE_FILE] {
+        let path = run_dir.join(name);
+        drop_partial_line(&path)?;
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            let kept: String = text
+                .lines()
+                .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            write_atomic(&path, kept.as_bytes())?;
+        }
     }
     Ok(())
 }
@@ -336,7 +347,15 @@ impl Evaluations {
         times: &mut PhaseTimes,
     ) -> crate::Result<()> {
         let seeds: Vec<u64> = (0..opts.eval_episodes).map(|k| eval_seed(opts.seed, state.evals, k)).collect();
-        let returns = timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?;
+        let returns = if opts.probe {
+            let (returns, logs) = timed(&mut times.eval, || evaluate_probed(agent, eval_envs, &seeds))?;
+            let gamma = agent.learner().map_or(1.0, |l| l.derived().discount);
+            let record = crate::probe::evaluation_record(step, &logs, gamma, PROBE_TAIL);
+            crate::results::append_line(&writer.dir().join(PROBE_FILE), &record)?;
+            returns
+        } else {
+            timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?
+        };
         let row = EvalRow::from_returns(step, opts.seed, &returns, self.wall_before + self.start.elapsed().as_secs_f64());
         times.total = self.start.elapsed().as_secs_f64();
         writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;

@@ -59,11 +59,32 @@ impl MppiActor {
 pub struct SearchActor {
     cfg: SearchConfig,
     last_policy: Option<Vec<f32>>,
+    /// Keep the last evaluation search's roots ([`SearchActor::last_eval`]).
+    pub probe: bool,
+    last_eval: Option<RootView>,
+}
+
+/// What the last evaluation search said at its roots (`[B, A]` arrays row-major), and the
+/// actions it chose, for the probe.
+#[derive(Clone, Debug)]
+pub struct RootView {
+    pub num_actions: usize,
+    pub root_value: Vec<f64>,
+    pub prior: Vec<f64>,
+    pub policy: Vec<f64>,
+    pub visits: Vec<u32>,
+    pub q: Vec<f64>,
+    pub actions: Vec<i64>,
 }
 
 impl SearchActor {
     pub fn new(learner: &Learner) -> Self {
-        SearchActor { cfg: learner.resolved().search(), last_policy: None }
+        SearchActor { cfg: learner.resolved().search(), last_policy: None, probe: false, last_eval: None }
+    }
+
+    /// The last evaluation search's roots (kept only with `probe` on).
+    pub fn last_eval(&self) -> Option<&RootView> {
+        self.last_eval.as_ref()
     }
 
     /// One batched search from every observation's latent, on the learner's search model
@@ -78,6 +99,16 @@ impl SearchActor {
         let actions = mcts::select_action(&out, if eval { 0.0 } else { temperature }, &mut rng);
         if !eval {
             self.last_policy = Some(out.action_weights[..out.num_actions].iter().map(|&w| w as f32).collect());
+        } else if self.probe {
+            self.last_eval = Some(RootView {
+                num_actions: out.num_actions,
+                root_value: out.root_value.clone(),
+                prior: out.root_prior.clone(),
+                policy: out.action_weights.clone(),
+                visits: out.visit_counts.clone(),
+                q: out.root_q.clone(),
+                actions: actions.clone(),
+            });
         }
         Ok(Tensor::from_slice(&actions))
     }

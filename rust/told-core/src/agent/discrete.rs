@@ -4,7 +4,12 @@
 
 use tch::{Kind, Tensor};
 
+use told_envs::Action;
+
+use super::Learner;
 use crate::math;
+use crate::probe::StepProbe;
+use crate::{Error, Result};
 use crate::planner::DiscreteLatentModel;
 use crate::world_model::{QParams, QReduce, WorldModel};
 
@@ -41,6 +46,39 @@ pub fn policy_terms(m: &WorldModel, zs: &Tensor) -> (Tensor, Tensor) {
     let q = q_every_action(m, zs, QReduce::Avg, QParams::Detached, true);
     let probs = pi.probs.expect("a discrete model");
     ((probs * q).sum_dim_intlist(-1, true, Kind::Float), pi.entropy)
+}
+
+/// The model's side of a probe ([`crate::probe::StepProbe`]) for a batch of evaluation steps:
+/// the network's value and prior at `obs`, and its one-step reward and next latent for the
+/// `actions` taken against the encoding of `next_obs`. The search's fields are the network's
+/// (root value = network value, policy = prior, no visits), for an agent that acts without one.
+pub fn model_probe(learner: &Learner, obs: &[&[f32]], actions: &[Action], next_obs: &[&[f32]]) -> Result<Vec<StepProbe>> {
+    let m = learner.model();
+    let z = learner.encode(obs);
+    let z_next = learner.encode(next_obs);
+    let idx: Vec<i64> = actions
+        .iter()
+        .map(|a| match a {
+            Action::Discrete(k) => Ok(*k as i64),
+            Action::Continuous(_) => Err(Error::Config("a probe of a discrete agent got a continuous action".into())),
+        })
+        .collect::<Result<_>>()?;
+    let (probs, v, r, err) = tch::no_grad(|| {
+        let a = Tensor::from_slice(&idx).to_device(z.device());
+        let (probs, v) = m.prior_and_value(&z);
+        let (r, pred) = m.recurrent(&z, &a);
+        let err = (pred - &z_next).square().mean_dim(-1, false, Kind::Float);
+        (probs, v, r, err)
+    });
+    let to_vec = |t: Tensor| Vec::<f64>::try_from(t.to_kind(Kind::Double).flatten(0, -1)).map_err(Error::Torch);
+    let (probs, v, r, err) = (to_vec(probs)?, to_vec(v)?, to_vec(r)?, to_vec(err)?);
+    let n = m.action_dim as usize;
+    Ok((0..obs.len())
+        .map(|i| {
+            let prior = probs[i * n..(i + 1) * n].to_vec();
+            StepProbe { root_value: v[i], net_value: v[i], policy: prior.clone(), prior, visits: Vec::new(), q: Vec::new(), action: idx[i] as usize, reward_pred: r[i], latent_err: err[i] }
+        })
+        .collect())
 }
 
 /// The world model as MCTS sees it: edges give rewards from the parent's latent, leaves

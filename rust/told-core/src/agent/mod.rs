@@ -151,6 +151,17 @@ pub trait Agent {
     fn learner(&self) -> Option<&Learner> {
         None
     }
+    /// Starts keeping what evaluation's acting sees, for [`Agent::probe`]; false for an
+    /// agent that cannot be probed.
+    fn enable_probe(&mut self) -> bool {
+        false
+    }
+    /// After an evaluation step: for the envs `live` (indices into the last `act`'s batch),
+    /// what that act saw at `obs` and the model's one-step prediction of the `actions` taken
+    /// against the `next_obs` the envs returned (one entry per live env, in order).
+    fn probe(&mut self, _live: &[usize], _obs: &[&[f32]], _actions: &[Action], _next_obs: &[&[f32]]) -> crate::Result<Vec<crate::probe::StepProbe>> {
+        Err(crate::Error::Config(format!("{} cannot be probed", self.name())))
+    }
 }
 
 /// A uniformly random element of `space` (finite boxes: uniform in the bounds; infinite

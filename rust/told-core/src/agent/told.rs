@@ -62,5 +62,13 @@ impl Agent for Told {
         self.learner.load(dir)
     }
 
+    fn enable_probe(&mut self) -> bool {
+        true
+    }
+
+    fn probe(&mut self, _live: &[usize], obs: &[&[f32]], actions: &[Action], next_obs: &[&[f32]]) -> Result<Vec<crate::probe::StepProbe>> {
+        super::discrete::model_probe(&self.learner, obs, actions, next_obs)
+    }
+
     learner_methods!();
 }

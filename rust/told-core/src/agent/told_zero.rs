@@ -17,6 +17,7 @@ use super::learner::{Learner, UpdateInfo};
 use super::objective::{Expectation, SearchTeacher};
 use super::{Agent, Transition};
 use crate::config::Resolved;
+use crate::probe::StepProbe;
 use crate::{Error, Result};
 
 /// The TOLD-ZERO agent.
@@ -87,6 +88,27 @@ impl Agent for ToldZero {
 
     fn load(&mut self, dir: &Path) -> Result<()> {
         self.learner.load(dir)
+    }
+
+    fn enable_probe(&mut self) -> bool {
+        self.search.probe = true;
+        true
+    }
+
+    fn probe(&mut self, live: &[usize], obs: &[&[f32]], actions: &[Action], next_obs: &[&[f32]]) -> Result<Vec<StepProbe>> {
+        let model = super::discrete::model_probe(&self.learner, obs, actions, next_obs)?;
+        let Some(view) = self.search.last_eval() else {
+            return Ok(model);
+        };
+        let n = view.num_actions;
+        Ok(live
+            .iter()
+            .zip(model)
+            .map(|(&b, m)| {
+                let row = |x: &[f64]| x[b * n..(b + 1) * n].to_vec();
+                StepProbe { root_value: view.root_value[b], prior: row(&view.prior), policy: row(&view.policy), visits: view.visits[b * n..(b + 1) * n].to_vec(), q: row(&view.q), ..m }
+            })
+            .collect())
     }
 
     learner_methods!();

@@ -53,14 +53,29 @@ ZOO_CONFIGS: dict[tuple[str, str], str] = {
     ("cartpole", "sampled_efficientzero"): "zoo.classic_control.cartpole.config.cartpole_sampled_efficientzero_config",
     ("cartpole", "muzero"): "zoo.classic_control.cartpole.config.cartpole_muzero_config",
     ("cartpole", "efficientzero"): "zoo.classic_control.cartpole.config.cartpole_efficientzero_config",
+    ("cartpole-v1", "muzero"): "zoo.classic_control.cartpole.config.cartpole_muzero_config",
+    ("cartpole-v1", "efficientzero"): "zoo.classic_control.cartpole.config.cartpole_efficientzero_config",
+    ("cartpole-v1", "gumbel_muzero"): "zoo.classic_control.cartpole.config.cartpole_gumbel_muzero_config",
+    ("cartpole", "gumbel_muzero"): "zoo.classic_control.cartpole.config.cartpole_gumbel_muzero_config",
+}
+#: Tasks the zoo has no config of its own for: the zoo config of a sibling task, run on told's
+#: env of the task (``told_cartpole`` with ``env_id`` CartPole-v1: the zoo's CartPole env is
+#: v0, 200 steps; v1 runs to 500). Applied first and listed in ``run.json``'s ``changes``.
+TASK_CHANGES: dict[str, dict[str, Any]] = {
+    "cartpole-v1": {
+        "env.env_id": "CartPole-v1",
+        "create.env.type": "told_cartpole",
+        "create.env.import_names": ["lightzero_adapter.ding_envs"],
+    },
 }
 #: Fixed episode lengths (tasks that never terminate early).
 EPISODE_LENGTH = {"pendulum": 200}
-_ALIASES = {"sez": "sampled_efficientzero", "mz": "muzero", "ez": "efficientzero"}
+_ALIASES = {"sez": "sampled_efficientzero", "mz": "muzero", "ez": "efficientzero", "gmz": "gumbel_muzero"}
 _GAME_BUFFERS = {
     "muzero": "MuZeroGameBuffer",
     "efficientzero": "EfficientZeroGameBuffer",
     "sampled_efficientzero": "SampledEfficientZeroGameBuffer",
+    "gumbel_muzero": "GumbelMuZeroGameBuffer",
 }
 
 
@@ -118,6 +133,8 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
         changes[path] = {"zoo": node.get(keys[-1], None), "here": value}
         node[keys[-1]] = value
 
+    for path, value in TASK_CHANGES.get(env, {}).items():
+        change(path, value)
     change("policy.cuda", False)
     change("env.evaluator_env_num", eval_episodes)
     change("env.n_evaluator_episode", eval_episodes)
@@ -239,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lightzero_adapter.sez", description=__doc__.split("\n\n")[0])
     ap.add_argument("--env", required=True, choices=sorted({e for e, _ in ZOO_CONFIGS}), help="the task")
     ap.add_argument("--algo", default="sampled_efficientzero",
-                    help="sampled_efficientzero (sez, default), muzero (mz) or efficientzero (ez)")
+                    help="sampled_efficientzero (sez, default), muzero (mz), efficientzero (ez) or gumbel_muzero (gmz)")
     ap.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     ap.add_argument("--max-env-step", type=int, required=True, help="env steps to collect")
     ap.add_argument("--eval-every", type=int, default=1000, help="evaluate every this many env steps (default 1000)")

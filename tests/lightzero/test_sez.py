@@ -41,6 +41,25 @@ def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path
     assert (tmp_path / "run" / "lightzero" / "log").is_dir() and not (tmp_path / "run" / "lightzero" / "ckpt").exists()
 
 
+def test_cartpole_v1_runs_the_zoos_cartpole_config_on_tolds_500_step_env(tmp_path: Path) -> None:
+    from easydict import EasyDict
+
+    from lightzero_adapter.ding_envs import ToldCartPoleEnv
+
+    small = {"policy.num_simulations": 4, "policy.update_per_collect": 2, "env.collector_env_num": 2,
+             "policy.collector_env_num": 2, "policy.n_episode": 2}
+    rows = sez.run("cartpole-v1", seed=100, max_env_step=300, out=tmp_path / "run", algo="mz", eval_every=300,
+                   eval_episodes=2, quiet=True, changes=small)
+    assert rows[0]["step"] == 0 and rows[-1]["step"] >= 300
+    head = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert head["env"] == "CartPole-v1" and head["zoo_config"].endswith("cartpole_muzero_config")
+    assert head["changes"]["env.env_id"] == {"zoo": "CartPole-v0", "here": "CartPole-v1"}
+    assert head["changes"]["create.env.type"] == {"zoo": "cartpole_lightzero", "here": "told_cartpole"}
+    # the env that config makes runs to v1's time limit, not the zoo env's 200 steps
+    env = ToldCartPoleEnv(EasyDict(env_id="CartPole-v1"))
+    assert env.max_episode_steps == 500
+
+
 def test_an_unknown_pair_names_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="--env pendulum --algo sampled_efficientzero"):
         sez.zoo_config("pendulum", "alphazero")
@@ -52,7 +71,7 @@ def test_every_zoo_config_is_lightzeros_for_its_task_and_algorithm(env: str, alg
     assert module == sez.ZOO_CONFIGS[(env, algo)]
     assert create["policy"]["type"] == algo
     # the task's LightZero env (Pendulum's, CartPole's, BipedalWalker's own classes)
-    assert create["env"]["type"].startswith({"pendulum": "pendulum", "cartpole": "cartpole", "bipedalwalker": "bipedalwalker"}[env])
+    assert create["env"]["type"].startswith({"pendulum": "pendulum", "cartpole": "cartpole", "cartpole-v1": "cartpole", "bipedalwalker": "bipedalwalker"}[env])
     # deep copies: changing one leaves the module's config as it was
     main["policy"]["num_simulations"] = -1
     assert sez.zoo_config(env, algo)[0]["policy"]["num_simulations"] != -1

@@ -27,10 +27,11 @@ pub fn q_every_action(m: &WorldModel, z: &Tensor, reduce: QReduce, params: QPara
     m.q(&z_rep, &eye, reduce, params, train).squeeze_dim(-1)
 }
 
-/// The TD target's value of z': `sum_a pi(a|z') Q_target_min(z', a)`, or its max over a.
+/// The TD target's value of z': `sum_a pi(a|z') Q_target(z', a)`, or its max over a, with the
+/// two target heads combined by `heads` (TD-MPC2's minimum, or their mean).
 /// `[..., latent] -> [..., 1]`.
-pub fn next_value(m: &WorldModel, next_z: &Tensor, use_max: bool) -> Tensor {
-    let q = q_every_action(m, next_z, QReduce::Min, QParams::Target, false);
+pub fn next_value(m: &WorldModel, next_z: &Tensor, use_max: bool, heads: QReduce) -> Tensor {
+    let q = q_every_action(m, next_z, heads, QParams::Target, false);
     if use_max {
         q.amax(-1, true)
     } else {
@@ -175,9 +176,27 @@ mod tests {
         let m = model();
         let z = m.encode(&Tensor::randn([16, 4], (Kind::Float, Device::Cpu)));
         tch::manual_seed(5);
-        let e = next_value(&m, &z, false);
+        let e = next_value(&m, &z, false, QReduce::Min);
         tch::manual_seed(5);
-        let mx = next_value(&m, &z, true);
+        let mx = next_value(&m, &z, true, QReduce::Min);
         assert!((mx - e).min().double_value(&[]) >= -1e-5, "max over actions is at least the expectation");
+    }
+
+    #[test]
+    fn the_mean_of_the_target_heads_bounds_their_minimum() {
+        let m = model();
+        // Make the two target heads differ, so the minimum is strictly below the mean somewhere.
+        tch::no_grad(|| {
+            for p in &m.q_target {
+                let mut p = p.shallow_clone();
+                let _ = p.g_add_(&(p.randn_like() * 0.5));
+            }
+        });
+        let z = m.encode(&Tensor::randn([16, 4], (Kind::Float, Device::Cpu)));
+        let lo = next_value(&m, &z, false, QReduce::Min);
+        let avg = next_value(&m, &z, false, QReduce::Avg);
+        let gap = &avg - &lo;
+        assert!(gap.min().double_value(&[]) >= -1e-5, "the mean of two heads is at least their minimum");
+        assert!(gap.max().double_value(&[]) > 1e-3, "and above it where the heads differ");
     }
 }

@@ -12,7 +12,7 @@ use tch::{Kind, Tensor};
 
 use super::discrete;
 use super::learner::BatchTensors;
-use crate::config::{Config, TdTarget, Teacher};
+use crate::config::{Config, TdHeads, TdTarget, Teacher};
 use crate::world_model::{QParams, QReduce, WorldModel};
 
 /// What a policy loss is computed from.
@@ -83,6 +83,7 @@ impl Objective for Gaussian {
 /// The discrete policy's exact expectation (bare TOLD, SPEC §3).
 pub struct Expectation {
     pub td_target: TdTarget,
+    pub td_heads: TdHeads,
 }
 
 impl Expectation {
@@ -94,7 +95,11 @@ impl Expectation {
 
 impl Objective for Expectation {
     fn bootstrap(&self, m: &WorldModel, z: &Tensor) -> Tensor {
-        discrete::next_value(m, z, self.td_target == TdTarget::Max)
+        let heads = match self.td_heads {
+            TdHeads::Min => QReduce::Min,
+            TdHeads::Avg => QReduce::Avg,
+        };
+        discrete::next_value(m, z, self.td_target == TdTarget::Max, heads)
     }
 
     fn policy_loss(&self, p: &mut PolicyInputs<'_>) -> PolicyLoss {

@@ -27,7 +27,7 @@ impl Told {
         if !cfg.task().discrete {
             return Err(Error::Config("told needs discrete actions: use tdmpc2 for a continuous task".into()));
         }
-        let objective = Expectation { td_target: cfg.config().td_target };
+        let objective = Expectation { td_target: cfg.config().td_target, td_heads: cfg.config().td_heads };
         Ok(Told { learner: Learner::new(cfg, seed, device, None)?, objective })
     }
 

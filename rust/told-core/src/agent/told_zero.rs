@@ -34,7 +34,7 @@ impl ToldZero {
             return Err(Error::Config("told-zero needs discrete actions: use tdmpc2 for a continuous task".into()));
         }
         let c = cfg.config();
-        let objective = SearchTeacher { expectation: Expectation { td_target: c.td_target }, mode: c.search_teacher, coef: c.teacher_coef };
+        let objective = SearchTeacher { expectation: Expectation { td_target: c.td_target, td_heads: c.td_heads }, mode: c.search_teacher, coef: c.teacher_coef };
         let n = cfg.task().action_dim;
         let learner = Learner::new(cfg, seed, device, Some(n))?;
         let search = SearchActor::new(&learner);

@@ -51,6 +51,16 @@ choice!(
 );
 
 choice!(
+    /// How the discrete TD target combines the two target Q heads at z'.
+    TdHeads {
+        /// Their minimum (TD-MPC2's, against overestimation).
+        Min = "min",
+        /// Their mean (one value estimate, as MuZero's single value head gives).
+        Avg = "avg",
+    }
+);
+
+choice!(
     /// TOLD-ZERO's root selection rule.
     SearchRule {
         /// MuZero's pUCT, with Dirichlet noise at the roots when collecting.

@@ -9,7 +9,7 @@ mod choices;
 mod parse;
 mod resolved;
 
-pub use choices::{Choice, QNorm, SearchRule, TdTarget, Teacher};
+pub use choices::{Choice, QNorm, SearchRule, TdHeads, TdTarget, Teacher};
 pub use resolved::{Derived, Resolved, Task};
 
 /// Every hyperparameter. Defaults are TD-MPC2's (nicklashansen/tdmpc2 `config.yaml`, model size 5).
@@ -140,6 +140,10 @@ pub struct Config {
     // ---- discrete actions: TOLD and TOLD-ZERO (SPEC §3) ----
     /// The TD target's action choice at z': "expect" (sum_a pi(a|z') Q(z', a)) or "max".
     pub td_target: TdTarget,
+    /// How the discrete TD target combines the two target Q heads at z': "min" (TD-MPC2's
+    /// clipped double Q) or "avg" (their mean). TD-MPC2 itself (continuous actions) always
+    /// takes the minimum.
+    pub td_heads: TdHeads,
     /// TOLD-ZERO's root selection: "puct" (MuZero) or "gumbel" (Gumbel MuZero).
     pub search: SearchRule,
     /// Simulations per search.
@@ -236,6 +240,7 @@ impl Default for Config {
             checkpoint_every: 5000,
             log_every: 100,
             td_target: TdTarget::Expect,
+            td_heads: TdHeads::Min,
             search: SearchRule::Puct,
             simulations: 25,
             qnorm: QNorm::MinMax,

@@ -3,7 +3,7 @@
 
 use serde_json::{Map, Value};
 
-use super::{Choice, Config, QNorm, SearchRule, TdTarget, Teacher};
+use super::{Choice, Config, QNorm, SearchRule, TdHeads, TdTarget, Teacher};
 use crate::Error;
 
 impl Config {
@@ -197,6 +197,7 @@ impl Config {
 fn choice_names(key: &str) -> Option<String> {
     match key {
         "td_target" => Some(TdTarget::names()),
+        "td_heads" => Some(TdHeads::names()),
         "search" => Some(SearchRule::names()),
         "qnorm" => Some(QNorm::names()),
         "search_teacher" => Some(Teacher::names()),

@@ -71,6 +71,7 @@ impl Check {
                 action_repeat: None,
                 dir: out.join(&slug).join(format!("seed_{seed}")),
                 runs_per_gpu: 1,
+                probe: false,
             })
             .collect()
     }

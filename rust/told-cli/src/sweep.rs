@@ -52,6 +52,9 @@ pub struct Params {
     /// Runs that share one GPU under `told sweep --device cuda|auto` (default 1): each run takes
     /// 1/N of a GPU, locally and as Ray's fractional `num_gpus`.
     pub runs_per_gpu: Option<usize>,
+    /// Train every run with `--probe` (probe.jsonl: what the search and the model saw at each
+    /// evaluation step; told-zero and told). It changes none of the runs' numbers.
+    pub probe: Option<bool>,
 }
 
 impl Params {
@@ -69,6 +72,7 @@ impl Params {
             out: top.out.clone().or_else(|| self.out.clone()),
             note: top.note.clone().or_else(|| self.note.clone()),
             runs_per_gpu: top.runs_per_gpu.or(self.runs_per_gpu),
+            probe: top.probe.or(self.probe),
         }
     }
 }
@@ -209,6 +213,8 @@ pub struct Job {
     pub dir: PathBuf,
     /// Runs sharing one GPU when the sweep runs on GPUs (the spec's `runs_per_gpu`).
     pub runs_per_gpu: usize,
+    /// `told train --probe`.
+    pub probe: bool,
 }
 
 impl Job {
@@ -229,6 +235,9 @@ impl Job {
             a.extend(["--set".into(), s.clone()]);
         }
         a.extend(["--out".into(), self.dir.display().to_string(), "--quiet".into()]);
+        if self.probe {
+            a.push("--probe".into());
+        }
         if resume {
             a.push("--resume".into());
         }
@@ -381,6 +390,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                         action_repeat: p.action_repeat,
                         dir: out.join(&variant).join(format!("seed_{seed}")),
                         runs_per_gpu: runs_per_gpu(&p)?,
+                        probe: p.probe.unwrap_or(false),
                     };
                     if !skipped {
                         job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
@@ -873,6 +883,16 @@ quick = false
 [plot]
 anything = "goes"
 "#;
+
+    #[test]
+    fn a_profiles_probe_key_trains_its_runs_with_probe() {
+        let spec: Spec = toml::from_str(&SPEC.replace("steps = 3000", "steps = 3000\nprobe = true")).unwrap();
+        let quick = jobs(&spec, Profile::Quick).unwrap();
+        assert!(quick.iter().all(|j| j.probe && j.train_args(false).contains(&"--probe".to_string())));
+        // the full profile has no probe key: its runs are trained without
+        let full = jobs(&spec, Profile::Full).unwrap();
+        assert!(full.iter().all(|j| !j.probe && !j.train_args(true).contains(&"--probe".to_string())));
+    }
 
     #[test]
     fn runs_are_placed_on_the_first_gpu_with_room_in_order() {

@@ -1,7 +1,8 @@
 """LightZero's own algorithms on told's tasks, seeds and evaluation protocol: ``python -m lightzero_adapter.sez``.
 
     python -m lightzero_adapter.sez --env pendulum --seed 0 --max-env-step 10000 \\
-        [--algo sampled_efficientzero|muzero|efficientzero] [--eval-every 1000] [--eval-episodes 10] [--out DIR]
+        [--algo sampled_efficientzero|muzero|efficientzero|gumbel_muzero] [--eval-every 1000] [--eval-episodes 10] \\
+        [--set PATH=VALUE ...] [--out DIR]
 
 Runs LightZero's training loop (``lzero.entry.train_muzero``: its collector, evaluator,
 game buffer, ``replay_ratio``-driven updates) with the zoo config of that task and algorithm
@@ -41,7 +42,7 @@ from typing import Any
 
 from .driver import add_run_options, drop_checkpoints, evaluation, open_run, run_command
 
-__all__ = ["ZOO_CONFIGS", "EPISODE_LENGTH", "zoo_config", "run", "main"]
+__all__ = ["ZOO_CONFIGS", "EPISODE_LENGTH", "TASK_CHANGES", "zoo_config", "run", "parse_changes", "main"]
 
 #: (task, algorithm) -> LightZero 0.2.0's zoo config module.
 ZOO_CONFIGS: dict[tuple[str, str], str] = {
@@ -261,12 +262,40 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-env-step", type=int, required=True, help="env steps to collect")
     ap.add_argument("--eval-every", type=int, default=1000, help="evaluate every this many env steps (default 1000)")
     ap.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (default 10)")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="a further change to the zoo config, e.g. policy.replay_ratio=1.0 (the value read as JSON, "
+                         "else as a string; create.-prefixed paths change create_config); listed in run.json's changes")
     add_run_options(ap, "results/tmp/sez/<env>_<algo>/seed_<S>")
     a = ap.parse_args(argv)
+    try:
+        changes = parse_changes(a.set)
+    except ValueError as e:
+        print(f"lightzero_adapter.sez: {e}", file=sys.stderr)
+        return 2
     algo = _ALIASES.get(a.algo, a.algo)
     out = a.out or os.path.join("results", "tmp", "sez", f"{a.env}_{algo}", f"seed_{a.seed}")
     return run_command("lightzero_adapter.sez", out, lambda: run(a.env, a.seed, a.max_env_step, out, algo, a.eval_every,
-                                                                  a.eval_episodes, a.overwrite, a.quiet))
+                                                                  a.eval_episodes, a.overwrite, a.quiet, changes))
+
+
+def parse_changes(items: list[str]) -> dict[str, Any]:
+    """``["policy.replay_ratio=1.0", ...]`` as ``{"policy.replay_ratio": 1.0}``: each value read as JSON, else kept as a string.
+
+    Raises:
+        ValueError: an item without ``=`` or with an empty path.
+    """
+    import json
+
+    out: dict[str, Any] = {}
+    for item in items:
+        path, sep, raw = item.partition("=")
+        if not sep or not path.strip():
+            raise ValueError(f"--set expects PATH=VALUE (e.g. policy.replay_ratio=1.0), got {item!r}")
+        try:
+            out[path.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[path.strip()] = raw
+    return out
 
 
 if __name__ == "__main__":

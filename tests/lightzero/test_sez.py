@@ -75,3 +75,48 @@ def test_every_zoo_config_is_lightzeros_for_its_task_and_algorithm(env: str, alg
     # deep copies: changing one leaves the module's config as it was
     main["policy"]["num_simulations"] = -1
     assert sez.zoo_config(env, algo)[0]["policy"]["num_simulations"] != -1
+
+
+def test_told_sweep_runs_a_lightzero_algo_and_then_reuses_it(tmp_path: Path) -> None:
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    told = shutil.which("told")
+    if told is None:
+        pytest.skip("no told binary on PATH (cargo build --release -p told-cli)")
+    spec = tmp_path / "lz.toml"
+    spec.write_text(f"""
+name = "lz"
+[run]
+algos = ["lightzero:muzero"]
+tasks = ["CartPole-v1"]
+seeds = [100]
+steps = 200
+eval_every = 200
+eval_episodes = 2
+set = ["policy.num_simulations=4", "policy.update_per_collect=2", "env.collector_env_num=2", "policy.collector_env_num=2", "policy.n_episode=2"]
+out = "{tmp_path / 'runs'}"
+[tuning]
+seeds = []
+what = "none"
+""")
+    env = dict(os.environ, TOLD_LIGHTZERO_PYTHON=sys.executable)
+    first = subprocess.run([told, "sweep", str(spec), "--jobs", "1"], capture_output=True, text=True, env=env, timeout=600)
+    assert first.returncode == 0, first.stderr
+    run = tmp_path / "runs" / "default" / "seed_100"
+    head = json.loads((run / "run.json").read_text())
+    assert head["status"] == "complete" and head["algo"] == "lightzero:muzero" and head["env"] == "CartPole-v1"
+    assert head["changes"]["policy.num_simulations"] == {"zoo": 25, "here": 4}
+    assert read_eval(run / "eval.csv")[0]["step"] == 0
+    # the finished run matches the spec: the second sweep starts nothing
+    again = subprocess.run([told, "sweep", str(spec), "--jobs", "1"], capture_output=True, text=True, env=env, timeout=120)
+    assert again.returncode == 0 and "1 complete" in again.stderr, again.stderr
+
+
+def test_set_values_are_read_as_json_else_as_strings() -> None:
+    assert sez.parse_changes(["policy.replay_ratio=1.0", "create.env.type=told_cartpole", "policy.use_priority=false"]) == {
+        "policy.replay_ratio": 1.0, "create.env.type": "told_cartpole", "policy.use_priority": False}
+    with pytest.raises(ValueError, match="PATH=VALUE"):
+        sez.parse_changes(["policy.replay_ratio"])

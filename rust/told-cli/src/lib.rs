@@ -236,6 +236,43 @@ enum Command {
         #[arg(long, value_name = "FILE.jsonl")]
         probe: Option<PathBuf>,
     },
+    /// Train one of LightZero's own algorithms on told's protocol: `python -m lightzero_adapter.sez`
+    /// in the LightZero environment (`$TOLD_LIGHTZERO_PYTHON`, else the project's Python; see
+    /// `scripts/bootstrap.sh --lightzero`). What `told sweep` runs for a spec's `lightzero:<algo>`.
+    Lightzero {
+        /// LightZero's algorithm: muzero, efficientzero, gumbel_muzero or sampled_efficientzero.
+        #[arg(long)]
+        algo: String,
+        /// The task, by its told id: CartPole-v0, CartPole-v1, Pendulum-v1 or BipedalWalker-v3
+        /// (each runs LightZero's zoo config for it; CartPole-v1 the CartPole one on told's v1 env).
+        #[arg(long)]
+        env: String,
+        /// Run seed.
+        #[arg(long, default_value_t = 0, value_parser = parse_seed)]
+        seed: u64,
+        /// Environment steps to collect.
+        #[arg(long)]
+        steps: u64,
+        /// Evaluate every this many env steps.
+        #[arg(long, default_value_t = 1000)]
+        eval_every: u64,
+        /// Episodes per evaluation.
+        #[arg(long, default_value_t = 10, value_parser = parse_at_least_one)]
+        eval_episodes: usize,
+        /// A change to the zoo config, PATH=VALUE (e.g. `policy.replay_ratio=1.0`), listed in run.json.
+        #[arg(long = "set", value_name = "PATH=VALUE", num_args = 1..)]
+        set: Vec<String>,
+        /// The run folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// LightZero's loop keeps no checkpoint to go on from: a run that did not finish starts
+        /// over in --out (a finished one is refused without it).
+        #[arg(long)]
+        resume: bool,
+        /// No per-evaluation lines.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// List the config presets, or print a preset's resolved config.
     Presets {
         /// Print this preset's every key and value.
@@ -531,6 +568,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Regress { spec, out, jobs, only } => regress::regress_cmd(&spec, out, jobs.unwrap_or_else(cores), &only),
         Command::Eval { checkpoint, episodes, seed, device, set, probe } => eval_cmd(&checkpoint, episodes, seed, &device, &set, probe.as_deref()),
         Command::Presets { name } => presets_cmd(name.as_deref()),
+        Command::Lightzero { algo, env, seed, steps, eval_every, eval_episodes, set, out, resume, quiet } => {
+            let run = LightZeroRun { algo, env, seed, steps, eval_every, eval_episodes, set, out, resume, quiet };
+            lightzero_cmd(&run)
+        }
         Command::Bench { what: BenchWhat::Envs { steps, out, python } } => bench::envs(steps, &out, python),
         Command::Bench { what: BenchWhat::Tdmpc2 { presets, updates, actions, threads, set, official_src, out } } => {
             bench::tdmpc2(&presets, updates, actions, threads, &set, official_src.as_deref(), &out)
@@ -913,6 +954,65 @@ fn eval_cmd(checkpoint: &std::path::Path, episodes: usize, seed: u64, device: &s
         "{} on {}: mean {:.2}, std {:.2}, min {:.2}, max {:.2} over {} episodes",
         agent.name(), run.env, row.reward, row.reward_std, row.reward_min, row.reward_max, row.episodes
     );
+    Ok(())
+}
+
+/// `told lightzero`'s arguments.
+struct LightZeroRun {
+    algo: String,
+    env: String,
+    seed: u64,
+    steps: u64,
+    eval_every: u64,
+    eval_episodes: usize,
+    set: Vec<String>,
+    out: PathBuf,
+    resume: bool,
+    quiet: bool,
+}
+
+/// The `lightzero_adapter.sez` task of a told env id.
+pub fn sez_task(env: &str) -> anyhow::Result<&'static str> {
+    const TASKS: [(&str, &str); 4] = [("CartPole-v0", "cartpole"), ("CartPole-v1", "cartpole-v1"), ("Pendulum-v1", "pendulum"), ("BipedalWalker-v3", "bipedalwalker")];
+    TASKS.iter().find(|(id, _)| *id == env).map(|(_, t)| *t).ok_or_else(|| {
+        anyhow::anyhow!("LightZero runs here on {}: no zoo config is wired for '{env}'", TASKS.iter().map(|(id, _)| *id).collect::<Vec<_>>().join(", "))
+    })
+}
+
+/// The `python -m lightzero_adapter.sez` arguments of a run.
+fn sez_args(run: &LightZeroRun) -> anyhow::Result<Vec<String>> {
+    let mut a: Vec<String> = vec!["-m".into(), "lightzero_adapter.sez".into(), "--env".into(), sez_task(&run.env)?.into(), "--algo".into(), run.algo.clone()];
+    a.extend(["--seed".into(), run.seed.to_string(), "--max-env-step".into(), run.steps.to_string()]);
+    a.extend(["--eval-every".into(), run.eval_every.to_string(), "--eval-episodes".into(), run.eval_episodes.to_string()]);
+    for s in &run.set {
+        a.extend(["--set".into(), s.clone()]);
+    }
+    a.extend(["--out".into(), run.out.display().to_string()]);
+    if run.quiet {
+        a.push("--quiet".into());
+    }
+    if run.resume {
+        a.push("--overwrite".into());
+    }
+    Ok(a)
+}
+
+fn lightzero_cmd(run: &LightZeroRun) -> anyhow::Result<()> {
+    let py = std::env::var_os("TOLD_LIGHTZERO_PYTHON").filter(|v| !v.is_empty()).map_or_else(told_envs::pyscript::project_python, PathBuf::from);
+    let args = sez_args(run)?;
+    if run.resume && run.out.join("run.json").exists() {
+        eprintln!("told lightzero: LightZero keeps no checkpoint to resume from; {} starts over", run.out.display());
+    }
+    let status = std::process::Command::new(&py).args(&args).status().with_context(|| {
+        format!("cannot start {} (set TOLD_LIGHTZERO_PYTHON, or run inside eval \"$(scripts/bootstrap.sh --env --lightzero)\")", py.display())
+    })?;
+    if !status.success() {
+        bail!(
+            "{} {} failed ({status}); a LightZero run needs the LightZero environment: scripts/bootstrap.sh --lightzero, then TOLD_LIGHTZERO_PYTHON=<its python> or eval \"$(scripts/bootstrap.sh --env --lightzero)\"",
+            py.display(),
+            args.join(" ")
+        );
+    }
     Ok(())
 }
 

@@ -171,6 +171,11 @@ pub fn read_spec(path: &Path) -> anyhow::Result<Spec> {
 }
 
 /// The `--algo` names `told train` accepts.
+/// A spec's algo `lightzero:<algo>`: LightZero's own algorithm, run by `told lightzero`.
+pub const LIGHTZERO: &str = "lightzero:";
+/// The LightZero algorithms `lightzero:<algo>` takes.
+pub const LIGHTZERO_ALGOS: [&str; 4] = ["muzero", "efficientzero", "gumbel_muzero", "sampled_efficientzero"];
+
 fn algo_names() -> Vec<&'static str> {
     use clap::ValueEnum;
     crate::Algo::value_variants().iter().map(|a| a.name()).collect()
@@ -179,6 +184,13 @@ fn algo_names() -> Vec<&'static str> {
 /// Refuses an algorithm or env id that `told train` would refuse: the error names the bad
 /// value, the close ones ("did you mean") and where the valid ones are.
 pub fn check_algo_and_task(algo: &str, task: &str) -> anyhow::Result<()> {
+    if let Some(lz) = algo.strip_prefix(LIGHTZERO) {
+        if !LIGHTZERO_ALGOS.contains(&lz) {
+            bail!("unknown LightZero algo '{algo}'; the LightZero algos are {}", LIGHTZERO_ALGOS.map(|a| format!("{LIGHTZERO}{a}")).join(", "));
+        }
+        crate::sez_task(task)?;
+        return Ok(());
+    }
     let names = algo_names();
     if !names.contains(&algo) {
         let close: Vec<String> = told_envs::closest(algo, names.iter().copied(), |n| 1.max(n.len() / 3)).iter().map(|n| format!("'{n}'")).collect();
@@ -218,24 +230,38 @@ pub struct Job {
 }
 
 impl Job {
-    /// The `told train` arguments of this run.
+    /// LightZero's own algorithm (`lightzero:<algo>`), run by `told lightzero`.
+    pub fn lightzero(&self) -> Option<&str> {
+        self.algo.strip_prefix(LIGHTZERO)
+    }
+
+    /// The `told train` arguments of this run (`told lightzero`'s for a LightZero job: no
+    /// preset, action repeat or probe; `--set` changes the zoo config).
     pub fn train_args(&self, resume: bool) -> Vec<String> {
-        let mut a: Vec<String> = vec!["train".into(), "--algo".into(), self.algo.clone(), "--env".into(), self.task.clone()];
-        a.extend(["--seed".into(), self.seed.to_string(), "--steps".into(), self.steps.to_string(), "--preset".into(), self.preset.clone()]);
+        let lightzero = self.lightzero();
+        let (command, algo) = match lightzero {
+            Some(lz) => ("lightzero", lz.to_string()),
+            None => ("train", self.algo.clone()),
+        };
+        let mut a: Vec<String> = vec![command.into(), "--algo".into(), algo, "--env".into(), self.task.clone()];
+        a.extend(["--seed".into(), self.seed.to_string(), "--steps".into(), self.steps.to_string()]);
+        if lightzero.is_none() {
+            a.extend(["--preset".into(), self.preset.clone()]);
+        }
         if let Some(n) = self.eval_every {
             a.extend(["--eval-every".into(), n.to_string()]);
         }
         if let Some(n) = self.eval_episodes {
             a.extend(["--eval-episodes".into(), n.to_string()]);
         }
-        if let Some(n) = self.action_repeat {
+        if let Some(n) = self.action_repeat.filter(|_| lightzero.is_none()) {
             a.extend(["--action-repeat".into(), n.to_string()]);
         }
         for s in &self.set {
             a.extend(["--set".into(), s.clone()]);
         }
         a.extend(["--out".into(), self.dir.display().to_string(), "--quiet".into()]);
-        if self.probe {
+        if self.probe && lightzero.is_none() {
             a.push("--probe".into());
         }
         if resume {
@@ -248,6 +274,25 @@ impl Job {
     pub fn matches(&self, head: &Value) -> Result<(), String> {
         let c = &head["config"];
         let same = |what: &str, have: &Value, want: Value| if *have == want { Ok(()) } else { Err(format!("{what} is {have}, the spec says {want}")) };
+        if self.lightzero().is_some() {
+            // lightzero_adapter.sez's run.json: the algorithm, env, seed, protocol and zoo changes.
+            same("algo", &head["algo"], json!(self.algo))?;
+            same("env", &head["env"], json!(self.task))?;
+            same("seed", &head["seed"], json!(self.seed))?;
+            same("steps", &head["protocol"]["max_env_step"], json!(self.steps))?;
+            if let Some(n) = self.eval_every {
+                same("eval_every", &head["protocol"]["eval_every"], json!(n))?;
+            }
+            if let Some(n) = self.eval_episodes {
+                same("eval_episodes", &head["protocol"]["eval_episodes"], json!(n))?;
+            }
+            for s in &self.set {
+                let (path, raw) = s.split_once('=').unwrap_or((s, ""));
+                let want = serde_json::from_str::<Value>(raw).unwrap_or_else(|_| json!(raw));
+                same(&format!("zoo change {path}"), &head["changes"][path]["here"], want)?;
+            }
+            return Ok(());
+        }
         same("algo", &c["algo"], json!(self.algo))?;
         same("env", &c["env"], json!(self.task))?;
         same("seed", &c["seed"], json!(self.seed))?;
@@ -324,7 +369,9 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
     // No preset: what `told train` uses for the algorithm.
     let preset_of = |algo: &str| p.preset.clone().unwrap_or_else(|| crate::default_preset(algo).into());
     for algo in &algos {
-        Config::preset(&preset_of(algo)).with_context(|| format!("spec {}", spec.name))?;
+        if !algo.starts_with(LIGHTZERO) {
+            Config::preset(&preset_of(algo)).with_context(|| format!("spec {}", spec.name))?;
+        }
         for task in &tasks {
             check_algo_and_task(algo, task).with_context(|| format!("spec {}", spec.name))?;
         }
@@ -383,7 +430,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                         task: task.clone(),
                         seed,
                         steps,
-                        preset: preset_of(algo),
+                        preset: if algo.starts_with(LIGHTZERO) { "lightzero".into() } else { preset_of(algo) },
                         set: set.clone(),
                         eval_every: p.eval_every,
                         eval_episodes: p.eval_episodes,
@@ -392,7 +439,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
                         runs_per_gpu: runs_per_gpu(&p)?,
                         probe: p.probe.unwrap_or(false),
                     };
-                    if !skipped {
+                    if !skipped && job.lightzero().is_none() {
                         job.resolved_config().with_context(|| format!("spec {}: run {}", spec.name, job.label))?;
                     }
                     out_jobs.push((job, naming.clone()));
@@ -594,7 +641,7 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
 
 fn argv(job: &Job, resume: bool, rerun: Option<&Target>) -> Vec<String> {
     let mut a = job.train_args(resume);
-    if let Some(t) = rerun {
+    if let Some(t) = rerun.filter(|_| job.lightzero().is_none()) {
         let t = match t {
             // One recording file a run, beside its other files.
             Target::Save(_) => Target::Save(job.dir.join("run.rrd")),
@@ -883,6 +930,40 @@ quick = false
 [plot]
 anything = "goes"
 "#;
+
+    #[test]
+    fn a_lightzero_algo_runs_told_lightzero_and_is_matched_on_the_sez_run_json() {
+        let text = r#"
+name = "lz"
+[run]
+algos = ["lightzero:muzero"]
+tasks = ["CartPole-v1"]
+seeds = [100, 101]
+steps = 3000
+eval_every = 2000
+set = ["policy.num_simulations=8"]
+"#;
+        let spec: Spec = toml::from_str(text).unwrap();
+        let full = jobs(&spec, Profile::Full).unwrap();
+        let job = &full[0];
+        let a = job.train_args(true);
+        assert_eq!(a[..5], ["lightzero", "--algo", "muzero", "--env", "CartPole-v1"].map(String::from));
+        assert!(a.windows(2).any(|w| w == ["--set", "policy.num_simulations=8"]) && a.last().unwrap() == "--resume", "{a:?}");
+        // what lightzero_adapter.sez writes
+        let head = json!({"algo": "lightzero:muzero", "env": "CartPole-v1", "seed": job.seed, "status": "complete",
+            "protocol": {"max_env_step": job.steps, "eval_every": 2000, "eval_episodes": 10},
+            "changes": {"policy.num_simulations": {"zoo": 25, "here": 8}}});
+        job.matches(&head).unwrap();
+        let mut other = head.clone();
+        other["changes"]["policy.num_simulations"]["here"] = json!(25);
+        assert!(job.matches(&other).unwrap_err().contains("zoo change policy.num_simulations"));
+        other = head.clone();
+        other["protocol"]["max_env_step"] = json!(1);
+        assert!(job.matches(&other).unwrap_err().contains("steps"));
+        // a LightZero algo or task that is not wired is refused with the valid ones
+        assert!(format!("{:#}", check_algo_and_task("lightzero:alphazero", "CartPole-v1").unwrap_err()).contains("lightzero:gumbel_muzero"));
+        assert!(format!("{:#}", check_algo_and_task("lightzero:muzero", "Acrobot-v1").unwrap_err()).contains("CartPole-v1"));
+    }
 
     #[test]
     fn a_profiles_probe_key_trains_its_runs_with_probe() {

@@ -83,6 +83,9 @@ struct Check {
 
 /// What can be said about a run before anything reruns: `Err` is why it cannot be checked.
 fn prepare(job: &Job, k: usize) -> Result<Check, String> {
+    if job.lightzero().is_some() {
+        return Err("a LightZero run: --verify reruns told train runs only".into());
+    }
     let run_json = job.dir.join("run.json");
     let text = std::fs::read_to_string(&run_json).map_err(|_| format!("not run: {} has no run.json", job.dir.display()))?;
     let head: Value = serde_json::from_str(&text).map_err(|e| format!("its run.json cannot be read ({e})"))?;

@@ -326,7 +326,8 @@ impl Job {
 /// Config keys that do not change what a run learns: a run that differs only in these is reused.
 const IGNORED_KEYS: [&str; 2] = ["checkpoint_every", "log_every"];
 
-/// The folder name of a task (`dmc:dog-run` -> `dmc_dog-run`).
+/// The folder name of a task or algo (`dmc:dog-run` -> `dmc_dog-run`, `lightzero:muzero` ->
+/// `lightzero_muzero`).
 pub fn task_dir(task: &str) -> String {
     task.replace(':', "_")
 }
@@ -389,7 +390,7 @@ pub fn named_jobs(spec: &Spec, profile: Profile) -> anyhow::Result<Vec<(Job, Nam
             for s in settings {
                 let mut parts = Vec::new();
                 if algos.len() > 1 {
-                    parts.push(algo.clone());
+                    parts.push(task_dir(algo));
                 }
                 if tasks.len() > 1 {
                     parts.push(task_dir(task));

@@ -64,8 +64,7 @@ pub struct SearchActor {
     last_eval: Option<RootView>,
 }
 
-/// What the last evaluation search said at its roots (`[B, A]` arrays row-major), and the
-/// actions it chose, for the probe.
+/// What the last evaluation search said at its roots (`[B, A]` arrays row-major), for the probe.
 #[derive(Clone, Debug)]
 pub struct RootView {
     pub num_actions: usize,
@@ -74,7 +73,6 @@ pub struct RootView {
     pub policy: Vec<f64>,
     pub visits: Vec<u32>,
     pub q: Vec<f64>,
-    pub actions: Vec<i64>,
 }
 
 impl SearchActor {
@@ -107,7 +105,6 @@ impl SearchActor {
                 policy: out.action_weights.clone(),
                 visits: out.visit_counts.clone(),
                 q: out.root_q.clone(),
-                actions: actions.clone(),
             });
         }
         Ok(Tensor::from_slice(&actions))

@@ -102,7 +102,10 @@ out = "{tmp_path / 'runs'}"
 seeds = []
 what = "none"
 """)
-    env = dict(os.environ, TOLD_LIGHTZERO_PYTHON=sys.executable)
+    # as `eval "$(scripts/bootstrap.sh --env --lightzero)"` leaves it: the active environment is
+    # LightZero's, the project's is elsewhere, no TOLD_LIGHTZERO_PYTHON
+    env = {k: v for k, v in os.environ.items() if k != "TOLD_LIGHTZERO_PYTHON"}
+    env.update(VIRTUAL_ENV=sys.prefix, TOLD_VENV=str(tmp_path / "project-venv"))
     first = subprocess.run([told, "sweep", str(spec), "--jobs", "1"], capture_output=True, text=True, env=env, timeout=600)
     assert first.returncode == 0, first.stderr
     run = tmp_path / "runs" / "default" / "seed_100"

@@ -453,17 +453,20 @@ fn mctx_side_by_side(roots: usize, simulations: usize, actions: usize, searches:
 /// LightZero's search timer (`scripts/lightzero_search_bench.py`), carried by the binary.
 const LIGHTZERO_BENCH: &str = include_str!("../../../scripts/lightzero_search_bench.py");
 
-/// The LightZero environment's Python: `python`, else `$VIRTUAL_ENV/bin/python` when that
-/// environment is not the project's own (`$TOLD_VENV`), as `eval "$(scripts/bootstrap.sh --env
-/// --lightzero)"` sets them.
-fn lightzero_python(python: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+/// The LightZero environment's Python: `python`, else `$TOLD_LIGHTZERO_PYTHON`, else
+/// `$VIRTUAL_ENV/bin/python` when that environment is not the project's own (`$TOLD_VENV`), as
+/// `eval "$(scripts/bootstrap.sh --env --lightzero)"` sets them.
+pub(crate) fn lightzero_python(python: Option<PathBuf>) -> anyhow::Result<PathBuf> {
     if let Some(p) = python {
         return Ok(p);
+    }
+    if let Some(p) = std::env::var_os("TOLD_LIGHTZERO_PYTHON").filter(|v| !v.is_empty()) {
+        return Ok(PathBuf::from(p));
     }
     let venv = std::env::var_os("VIRTUAL_ENV").filter(|v| !v.is_empty());
     match venv {
         Some(v) if std::env::var_os("TOLD_VENV").as_ref() != Some(&v) => Ok(Path::new(&v).join("bin").join("python")),
-        _ => bail!("--lightzero needs the LightZero environment's Python: run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\", or pass --lightzero-python PATH"),
+        _ => bail!("a LightZero run needs the LightZero environment's Python: run scripts/bootstrap.sh --lightzero, then eval \"$(scripts/bootstrap.sh --env --lightzero)\" (or set TOLD_LIGHTZERO_PYTHON=PATH)"),
     }
 }
 

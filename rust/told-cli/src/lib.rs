@@ -237,7 +237,7 @@ enum Command {
         probe: Option<PathBuf>,
     },
     /// Train one of LightZero's own algorithms on told's protocol: `python -m lightzero_adapter.sez`
-    /// in the LightZero environment (`$TOLD_LIGHTZERO_PYTHON`, else the project's Python; see
+    /// in the LightZero environment (`$TOLD_LIGHTZERO_PYTHON`, else the active virtual environment when it is not the project's own; see
     /// `scripts/bootstrap.sh --lightzero`). What `told sweep` runs for a spec's `lightzero:<algo>`.
     Lightzero {
         /// LightZero's algorithm: muzero, efficientzero, gumbel_muzero or sampled_efficientzero.
@@ -998,7 +998,7 @@ fn sez_args(run: &LightZeroRun) -> anyhow::Result<Vec<String>> {
 }
 
 fn lightzero_cmd(run: &LightZeroRun) -> anyhow::Result<()> {
-    let py = std::env::var_os("TOLD_LIGHTZERO_PYTHON").filter(|v| !v.is_empty()).map_or_else(told_envs::pyscript::project_python, PathBuf::from);
+    let py = bench::lightzero_python(None)?;
     let args = sez_args(run)?;
     if run.resume && run.out.join("run.json").exists() {
         eprintln!("told lightzero: LightZero keeps no checkpoint to resume from; {} starts over", run.out.display());

@@ -92,8 +92,9 @@ impl SearchActor {
         let seed = learner.reseed();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let z = learner.encode(obs);
+        let held = if eval { None } else { self.held_gumbel(learner, obs.len()) };
         let rng_opt: Option<&mut dyn rand::RngCore> = if eval { None } else { Some(&mut rng) };
-        let out = learner.search_model().search(&z, &self.cfg, rng_opt);
+        let out = learner.search_model().search(&z, &self.cfg, rng_opt, held.as_deref());
         let actions = mcts::select_action(&out, if eval { 0.0 } else { temperature }, &mut rng);
         if !eval {
             self.last_policy = Some(out.action_weights[..out.num_actions].iter().map(|&w| w as f32).collect());
@@ -108,6 +109,20 @@ impl SearchActor {
             });
         }
         Ok(Tensor::from_slice(&actions))
+    }
+
+    /// A Gumbel search's root noise `[B, A]` held over `explore_hold` env steps (none when it
+    /// is 1: the search draws its own every step).
+    pub(crate) fn held_gumbel(&self, learner: &Learner, roots: usize) -> Option<Vec<f64>> {
+        let hold = learner.resolved().config().explore_hold;
+        let mcts::SearchKind::Gumbel(g) = &self.cfg.kind else { return None };
+        if hold <= 1 {
+            return None;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(learner.held_noise_seed(3));
+        let d = rand_distr::Gumbel::new(0.0, 1.0).expect("standard Gumbel");
+        let n = roots * learner.resolved().task().action_dim;
+        Some((0..n).map(|_| g.gumbel_scale * rand_distr::Distribution::sample(&d, &mut rng)).collect())
     }
 
     /// The last collecting search's policy, once (none for the seed phase's random actions).

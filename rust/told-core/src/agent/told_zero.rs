@@ -16,7 +16,7 @@ use super::actor::SearchActor;
 use super::learner::{Learner, UpdateInfo};
 use super::objective::{Expectation, SearchTeacher};
 use super::{Agent, Transition};
-use crate::config::Resolved;
+use crate::config::{Resolved, SearchRule};
 use crate::probe::StepProbe;
 use crate::{Error, Result};
 
@@ -34,6 +34,12 @@ impl ToldZero {
             return Err(Error::Config("told-zero needs discrete actions: use tdmpc2 for a continuous task".into()));
         }
         let c = cfg.config();
+        if c.explore_hold > 1 && c.search == SearchRule::Puct {
+            return Err(Error::Config(format!(
+                "explore_hold = {} holds the Gumbel search's root noise, but search = puct (its Dirichlet noise and visit sampling are drawn every step): set search=gumbel, or explore_hold=1",
+                c.explore_hold
+            )));
+        }
         let objective = SearchTeacher { expectation: Expectation { td_target: c.td_target, td_heads: c.td_heads }, mode: c.search_teacher, coef: c.teacher_coef };
         let n = cfg.task().action_dim;
         let learner = Learner::new(cfg, seed, device, Some(n))?;
@@ -159,5 +165,64 @@ mod tests {
             let info = agent.update_once().unwrap();
             assert_eq!(info.pi_loss, 0.0, "{info:?}");
         });
+    }
+
+    fn three_actions(extra: &[&str]) -> Resolved {
+        let mut set = vec!["enc_dim=16", "mlp_dim=16", "latent_dim=8", "batch_size=16", "simulations=4", "seed_steps=16"];
+        set.extend_from_slice(extra);
+        let c = Config::for_run("zero", &set, Some(1000)).unwrap();
+        Resolved::new(c, Task { obs_dim: 4, action_dim: 3, discrete: true, episode_length: 200 }).unwrap()
+    }
+
+    /// Steps the agent `n` times on one observation (no updates); the actions it took.
+    fn collect(agent: &mut ToldZero, n: usize) -> Vec<usize> {
+        let obs = [0.1f32, 0.0, 0.0, 0.0];
+        (0..n)
+            .map(|k| {
+                let a = agent.act(&[&obs], &[k == 0], false).unwrap().pop().unwrap();
+                agent.observe(&Transition { obs: &obs, action: &a, reward: -1.0, next_obs: &obs, terminated: false, truncated: false }).unwrap();
+                match a {
+                    Action::Discrete(i) => i,
+                    other => panic!("a discrete action, got {other:?}"),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn explore_hold_holds_the_seed_actions_and_the_gumbel_noise_for_its_blocks() {
+        crate::test_util::in_own_process("agent::told_zero::tests::explore_hold_holds_the_seed_actions_and_the_gumbel_noise_for_its_blocks", || {
+            // the seed phase: 16 random actions, constant over each block of 4, not all alike
+            let mut held = ToldZero::new(three_actions(&["explore_hold=4"]), 0, Device::Cpu).unwrap();
+            let a = collect(&mut held, 16);
+            assert!(a.chunks(4).all(|b| b.iter().all(|&x| x == b[0])), "{a:?}");
+            assert!(a.chunks(4).any(|b| b[0] != a[0]), "{a:?}");
+            let mut fresh = ToldZero::new(three_actions(&[]), 0, Device::Cpu).unwrap();
+            let f = collect(&mut fresh, 16);
+            assert!(f.chunks(4).any(|b| b.iter().any(|&x| x != b[0])), "{f:?}");
+            // after it: the root noise is one draw per block, scaled Gumbel, one row per root
+            assert!(fresh.search.held_gumbel(&fresh.learner, 2).is_none());
+            let mut noises = Vec::new();
+            for _ in 0..8 {
+                noises.push(held.search.held_gumbel(&held.learner, 2).unwrap());
+                collect(&mut held, 1);
+            }
+            assert_eq!(noises[0].len(), 6);
+            assert!(noises[0][..3] != noises[0][3..], "{:?}", noises[0]);
+            assert!(noises[..4].iter().all(|n| *n == noises[0]) && noises[4..].iter().all(|n| *n == noises[4]));
+            assert_ne!(noises[0], noises[4]);
+            // and the search acts on it: within a block, on one observation and unchanged
+            // parameters, the collecting action is the same
+            let acts = collect(&mut held, 8);
+            assert!(acts.chunks(4).all(|b| b.iter().all(|&x| x == b[0])), "{acts:?}");
+        });
+    }
+
+    #[test]
+    fn explore_hold_needs_the_gumbel_search() {
+        let err = ToldZero::new(three_actions(&["explore_hold=2", "search=puct"]), 0, Device::Cpu).err().unwrap().to_string();
+        assert!(err.contains("explore_hold = 2") && err.contains("search=gumbel"), "{err}");
+        let zero = Config::for_run("zero", &["explore_hold=0"], Some(100)).unwrap_err().to_string();
+        assert!(zero.contains("explore_hold"), "{zero}");
     }
 }

@@ -178,6 +178,14 @@ pub struct Config {
     /// CartPole-v0, 0.02 held 195 by 1,500 env steps in 4 of 5 seeds (0.1: 1 of 5); on v1 it
     /// held no sooner (results/told_zero_cartpole_v0/README.md).
     pub gumbel_value_scale: f64,
+    /// Collection holds its exploration noise for this many env steps: the seed phase's random
+    /// actions and the Gumbel search's root noise are drawn afresh only every `explore_hold`
+    /// steps (counted from the run's start), so each step's noise has the same distribution as
+    /// with 1 but consecutive steps share it. 1 (the default) draws every step, as Gumbel MuZero
+    /// and TD-MPC2 do. A pUCT search's Dirichlet noise and visit sampling are not held (it
+    /// needs 1). On Acrobot-v1 uniform random actions reach the goal in 0 of 40 episodes
+    /// (500 steps), held for 4 steps in 12 of 40, for 8 in 26 of 40 (results/told_zero_acrobot).
+    pub explore_hold: u64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
     /// to the search policy instead, MuZero's way; the default: on CartPole-v0 the policy loss
     /// alone collapsed the prior to one action, eval 9.8 at 1,000 steps, against 113.8 at 500
@@ -253,6 +261,7 @@ impl Default for Config {
             visit_temperature_steps: 0,
             max_considered_actions: 16,
             gumbel_value_scale: 0.1,
+            explore_hold: 1,
             search_teacher: Teacher::Replace,
             teacher_coef: 1.0,
         }

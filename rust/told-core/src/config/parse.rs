@@ -176,6 +176,9 @@ impl Config {
                 return err(k, "at least 1", &v);
             }
         }
+        if self.explore_hold < 1 {
+            return err("explore_hold", "at least 1 (1: fresh noise every step)", &self.explore_hold);
+        }
         if !(0.0..=1.0).contains(&self.dirichlet_fraction) {
             return err("dirichlet_fraction", "[0, 1]", &self.dirichlet_fraction);
         }

@@ -24,19 +24,22 @@ use crate::world_model::WorldModel;
 /// A model the tree search runs on.
 pub trait SearchModel {
     /// One batched search from the root latents `z` `[B, latent]` (see [`mcts::search`]);
-    /// `rng`: noise while collecting, `None` in evaluation.
-    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput;
+    /// `rng`: noise while collecting, `None` in evaluation; `gumbel`: the Gumbel search's root
+    /// noise `[B, A]` row-major, used as given instead of drawing it.
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>, gumbel: Option<&[f64]>) -> SearchOutput;
 }
 
 impl SearchModel for WorldModel {
-    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput {
-        tch::no_grad(|| mcts::search(self, z, cfg, rng, None))
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>, gumbel: Option<&[f64]>) -> SearchOutput {
+        let b = z.size()[0];
+        let g = gumbel.map(|g| Tensor::from_slice(g).view([b, -1]));
+        tch::no_grad(|| mcts::search(self, z, cfg, rng, g.as_ref()))
     }
 }
 
 impl SearchModel for FrozenModel {
-    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>) -> SearchOutput {
+    fn search(&self, z: &Tensor, cfg: &SearchConfig, rng: Option<&mut dyn RngCore>, gumbel: Option<&[f64]>) -> SearchOutput {
         let zf = Vec::<f32>::try_from(z.to_kind(Kind::Float).contiguous().view([-1])).expect("float latents");
-        mcts::search_frozen(self, &zf, cfg, rng, None)
+        mcts::search_frozen(self, &zf, cfg, rng, gumbel)
     }
 }

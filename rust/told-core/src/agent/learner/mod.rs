@@ -191,6 +191,13 @@ impl Learner {
         self.scale
     }
 
+    /// The seed of collection noise that `explore_hold` holds: the same for every env step of
+    /// one block of `explore_hold` steps (`tag` tells the noises apart), from the run seed and
+    /// the env step, so a resumed run draws what an uninterrupted one would.
+    pub fn held_noise_seed(&self, tag: u64) -> u64 {
+        derive_seed(&[self.seed, tag, self.env_steps / self.config().explore_hold.max(1)])
+    }
+
     /// Reseeds libtorch's generator for the next random draw, from the run seed and a
     /// counter kept in checkpoints, so a resumed run draws what an uninterrupted one would.
     pub fn reseed(&mut self) -> u64 {
@@ -213,7 +220,7 @@ impl Learner {
         if eval || self.env_steps >= self.derived().seed_steps {
             return None;
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(&[self.seed, 2, self.env_steps]));
+        let mut rng = ChaCha8Rng::seed_from_u64(self.held_noise_seed(2));
         let task = self.cfg.task();
         let space = if task.discrete { Space::Discrete { n: task.action_dim } } else { Space::uniform_box(-1.0, 1.0, &[task.action_dim]) };
         Some((0..n).map(|_| super::sample_space(&space, &mut rng)).collect())

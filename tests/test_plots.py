@@ -242,6 +242,28 @@ def test_curves_are_cut_to_the_steps_every_seed_has(tmp_path):
     assert (v.seeds, v.complete) == ([0, 1, 2], 2)
 
 
+def test_evaluations_that_follow_collects_are_placed_on_the_eval_grid(tmp_path):
+    # Two LightZero-style runs (evaluations after the collect that passed each multiple of 500,
+    # at the step it reached; the second run's long collect steps over 1,000 and 1,500): on the
+    # raw steps the two have only step 0 in common.
+    for seed, steps, rets in [(100, [0, 539, 1063, 1585, 2012], [10, 20, 30, 40, 50]),
+                              (101, [0, 512, 1704, 2100], [1, 2, 3, 4])]:
+        write_run(tmp_path / "v" / f"seed_{seed}", seed, steps, rets)
+        head = json.loads((tmp_path / "v" / f"seed_{seed}" / "run.json").read_text())
+        head["protocol"] = {"eval_every": 500}
+        (tmp_path / "v" / f"seed_{seed}" / "run.json").write_text(json.dumps(head))
+    v = runs.load_variant(tmp_path / "v")
+    np.testing.assert_array_equal(v.steps, [0, 500, 1000, 1500, 2000])
+    # each labelled by the multiple it crossed; 1,000, stepped over by seed 101, carries 512's
+    np.testing.assert_array_equal(v.returns, [[10, 20, 30, 40, 50], [1, 2, 2, 3, 4]])
+    assert v.aligned
+    # told's runs (no protocol block) are read as they are
+    write_run(tmp_path / "w" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
+    w = runs.load_variant(tmp_path / "w")
+    assert not w.aligned and w.steps.tolist() == [0, 500, 1000]
+    assert runs.on_grid({0.0: 1.0, 250.0: 2.0}, 250) == ({0.0: 1.0, 250.0: 2.0}, False)
+
+
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():
     rng = np.random.default_rng(0)
     spread = np.array([[0.0, 0.0], [10.0, 1.0], [20.0, 2.0], [30.0, 3.0]])

@@ -155,6 +155,9 @@ class Variant:
     #: False for `[[plot.runs]]` drawn for context only (`compare = false`: other steps, other
     #: settings): no final-return panel, no window shared with the figure's runs.
     compared: bool = True
+    #: True when some run's evaluations were off its `eval_every` grid (LightZero's follow its
+    #: collects) and were placed on it by `on_grid`.
+    aligned: bool = False
 
     @property
     def n(self) -> int:
@@ -202,6 +205,43 @@ def _folder_seed(run: Path) -> int | None:
     return int(tail) if tail.isdigit() else None
 
 
+def _eval_every(head: dict) -> float | None:
+    """The evaluation interval of a run whose evaluations follow its own collects: run.json's
+    `protocol.eval_every`, written by `python -m lightzero_adapter.sez` (told's runs evaluate on
+    the grid and have none)."""
+    v = (head.get("protocol") or {}).get("eval_every")
+    return float(v) if v else None
+
+
+def on_grid(returns: dict[float, float], every: float) -> tuple[dict[float, float], bool]:
+    """A run's evaluations (step -> return) placed on the grid of multiples of `every`, and
+    whether any had to move.
+
+    LightZero evaluates after the first collect that reaches each multiple of ``eval_every``
+    (``lightzero_adapter/sez.py``), at the env step that collect reached: 539 for 500, and,
+    once CartPole episodes last 500 steps, one collect of 8 episodes can pass several multiples.
+    Runs with evaluations off the grid are read this way: each evaluation is labelled with the
+    multiple it was triggered by (the largest at or below its step: it stands for "the first
+    evaluation after that many steps"), and a multiple a collect stepped over carries the
+    previous evaluation forward (what the policy was last measured at). Runs on the grid (all
+    of told's) are returned unchanged."""
+    if every <= 0 or all(s % every == 0 for s in returns):
+        return returns, False
+    labelled: dict[float, float] = {}
+    for s in sorted(returns):
+        labelled.setdefault(float(s // every * every), returns[s])
+    out: dict[float, float] = {}
+    last = None
+    g = 0.0
+    top = max(labelled)
+    while g <= top:
+        last = labelled.get(g, last)
+        if last is not None:
+            out[g] = last
+        g += every
+    return out, True
+
+
 def load_variant(
     vdir: Path,
     name: str | None = None,
@@ -212,7 +252,8 @@ def load_variant(
     left_out: list[tuple[str, str, str]] | None = None,
 ) -> Variant | None:
     """Reads `vdir/seed_*/eval.csv` (but the run folders in `exclude`); the curves are cut to the
-    evaluation steps all seeds have. Left out: runs whose run.json status is not "complete"
+    evaluation steps all seeds have, after placing each run's evaluations on its `eval_every`
+    grid where they are off it (`on_grid`). Left out: runs whose run.json status is not "complete"
     (unless not `complete_only`) and, when `seeds` is given, runs of other seeds; each is
     appended to `left_out` (when given) and to the variant's, as (folder, "incomplete" or
     "outside", why)."""
@@ -220,6 +261,7 @@ def load_variant(
     left_out = [] if left_out is None else left_out
     first = len(left_out)
     complete = 0
+    aligned = False
     for run in sorted(vdir.glob("seed_*"), key=lambda p: _folder_seed(p) or 0):
         if run.resolve() in exclude or not ((run / "eval.csv").exists() or (run / "run.json").exists()):
             continue
@@ -237,7 +279,11 @@ def load_variant(
         if not rows:
             continue
         complete += status == "complete"
-        runs.append((seed if seed is not None else int(rows[0]["seed"]), {r["step"]: r["reward"] for r in rows}, run, head))
+        curve = {r["step"]: r["reward"] for r in rows}
+        if (every := _eval_every(head)) is not None:
+            curve, moved = on_grid(curve, every)
+            aligned |= moved
+        runs.append((seed if seed is not None else int(rows[0]["seed"]), curve, run, head))
     v = None
     if runs:
         common = sorted(set.intersection(*(set(r) for _, r, _, _ in runs)))
@@ -249,6 +295,7 @@ def load_variant(
                 revisions=[str(h.get("git_revision") or "unknown") for *_, h in runs],
                 seed_steps=[_seed_steps(h) for *_, h in runs],
                 left_out=left_out[first:],
+                aligned=aligned,
             )
     return v
 

@@ -183,8 +183,9 @@ pub struct Config {
     /// steps (counted from the run's start), so each step's noise has the same distribution as
     /// with 1 but consecutive steps share it. 1 (the default) draws every step, as Gumbel MuZero
     /// and TD-MPC2 do. A pUCT search's Dirichlet noise and visit sampling are not held (it
-    /// needs 1). On Acrobot-v1 uniform random actions reach the goal in 0 of 40 episodes
-    /// (500 steps), held for 4 steps in 12 of 40, for 8 in 26 of 40 (results/told_zero_acrobot).
+    /// needs 1). On Acrobot-v1 uniform random actions reach the goal in 1.8% of 400 episodes
+    /// (500 steps), held for 4 to 8 steps in 48-56% (scripts/acrobot_held_random.py); the
+    /// Acrobot runs use 8 (results/told_zero_acrobot).
     pub explore_hold: u64,
     /// Search as a teacher: "none" (the TD-MPC2 policy loss alone), "replace" (cross-entropy
     /// to the search policy instead, MuZero's way; the default: on CartPole-v0 the policy loss

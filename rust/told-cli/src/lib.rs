@@ -140,7 +140,9 @@ enum Command {
     },
     /// Run every (algorithm, task, setting, seed) of experiment specs (benchmarks/*.toml), one process a run.
     ///
-    /// Runs already complete are skipped, interrupted ones resume from their checkpoints.
+    /// Runs already complete are skipped, interrupted ones resume from their checkpoints. A run
+    /// folder another live process is writing (its run.lock: a second sweep, a `told train`) is
+    /// left alone and reported as not run.
     Sweep {
         /// Experiment spec files.
         #[arg(required = true)]
@@ -186,8 +188,9 @@ enum Command {
         #[arg(long)]
         dry_run: bool,
         /// Print each run as a JSON line: spec, variant, setting, variant_label, seed, label, dir
-        /// and state (complete, resume, start, different: the folder holds another run, or
-        /// skipped: not run under --profile quick); run nothing. `told_harness.plots` reads it.
+        /// and state (complete, resume, start, different: the folder holds another run,
+        /// running: another live process holds its run.lock, or skipped: not run under
+        /// --profile quick); run nothing. `told_harness.plots` reads it.
         #[arg(long)]
         status: bool,
         /// Stream every run live to a rerun recording, run.rrd in its folder ...

@@ -524,10 +524,16 @@ pub enum State {
     Resume,
     /// Nothing usable there: start (the folder is cleared first).
     Fresh,
+    /// Another live process holds the folder's `run.lock` (a second sweep, a `told train` or a
+    /// LightZero run started by hand): left alone, never cleared; the message names the holder.
+    Busy(String),
 }
 
 /// Reads a job's folder.
 pub fn state(job: &Job) -> anyhow::Result<State> {
+    if let Some(who) = told_core::lock::held(&job.dir) {
+        return Ok(State::Busy(who));
+    }
     let run_json = job.dir.join("run.json");
     if !run_json.exists() {
         return Ok(State::Fresh);
@@ -578,6 +584,8 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
     let (mut done, mut resume) = (0, 0);
     // A folder that holds a different run is reported and left alone; the other runs go on.
     let mut conflicts = Vec::new();
+    // A folder another process is writing now: reported, never cleared or run.
+    let mut busy = Vec::new();
     for job in all {
         let st = match state(job) {
             Ok(st) => st,
@@ -594,13 +602,21 @@ pub fn execute(all: &[Job], opts: &RunOptions<'_>) -> anyhow::Result<Vec<Outcome
                 todo.push((job.clone(), true));
             }
             State::Fresh => todo.push((job.clone(), false)),
+            State::Busy(who) => {
+                eprintln!("    NOT RUN {}: {who}; left alone", job.label);
+                busy.push(Outcome { job: job.clone(), ok: false, log: job.dir.join("run.lock") });
+            }
         }
     }
     let at = match opts.ray {
         Some(a) => format!("on Ray ({a}), --device {}", opts.device),
         None => format!("{} at a time, {}", opts.jobs, opts.placement.describe()),
     };
-    let blocked = if conflicts.is_empty() { String::new() } else { format!(", {} blocked by a different run", conflicts.len()) };
+    let mut blocked = if conflicts.is_empty() { String::new() } else { format!(", {} blocked by a different run", conflicts.len()) };
+    if !busy.is_empty() {
+        blocked += &format!(", {} being written by another process", busy.len());
+    }
+    conflicts.extend(busy);
     eprintln!("==> {} runs: {done} complete, {resume} to resume, {} to start{blocked}; {at}", all.len(), todo.len() - resume);
     if opts.dry_run {
         let wave = match (opts.ray, opts.placement) {
@@ -830,6 +846,7 @@ pub fn status_of(job: &Job) -> Value {
         Ok(State::Done) => ("complete", String::new()),
         Ok(State::Resume) => ("resume", String::new()),
         Ok(State::Fresh) => ("start", String::new()),
+        Ok(State::Busy(who)) => ("running", who),
         Err(e) => ("different", format!("{e:#}")),
     };
     json!({"label": job.label, "dir": job.dir, "state": st, "why": why})
@@ -1159,6 +1176,21 @@ set = ["policy.num_simulations=8"]
         let out = execute(&[job.clone(), other], &RunOptions { jobs: 1, ray: None, rerun: None, dry_run: true, placement: Placement::Cpu, device: "cpu" }).unwrap();
         assert_eq!(out.len(), 1);
         assert!(!out[0].ok && out[0].job.dir == job.dir);
+        // A folder a live process holds (here: this test's own lock) is left alone: reported,
+        // never cleared, though it has no checkpoint (a fresh run is started by clearing).
+        head["status"] = json!("running");
+        std::fs::write(job.dir.join("run.json"), head.to_string()).unwrap();
+        std::fs::remove_dir_all(job.dir.join("checkpoint")).unwrap();
+        {
+            let _held = told_core::lock::RunLock::acquire(&job.dir).unwrap();
+            assert!(matches!(state(&job).unwrap(), State::Busy(ref w) if w.contains(&format!("process {}", std::process::id()))));
+            let st = status_of(&job);
+            assert_eq!(st["state"], "running", "{st}");
+            let out = execute(&[job.clone()], &RunOptions { jobs: 1, ray: None, rerun: None, dry_run: false, placement: Placement::Cpu, device: "cpu" }).unwrap();
+            assert!(out.len() == 1 && !out[0].ok, "reported as not run");
+            assert!(job.dir.join("run.json").exists(), "the live run's folder is not cleared");
+        }
+        assert_eq!(state(&job).unwrap(), State::Fresh, "the lock released: started over as before");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

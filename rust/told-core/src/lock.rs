@@ -44,22 +44,8 @@ impl RunLock {
                     return Ok(RunLock { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder: Value = std::fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or(Value::Null);
-                    let (pid, h) = (holder["pid"].as_u64(), holder["host"].as_str().unwrap_or(""));
-                    let stale = match pid {
-                        Some(pid) => h == host() && !alive(pid),
-                        // Unreadable: half-written by a holder that died at once, or being written now.
-                        None => std::fs::metadata(&path).and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|d| d.as_secs() > 10)),
-                    };
-                    if !stale {
-                        return Err(Error::Config(format!(
-                            "{} is being written by process {} on {} since {} (run.lock); wait for it to finish, or if that process is gone, delete {}",
-                            dir.display(),
-                            pid.map_or("?".into(), |p| p.to_string()),
-                            if h.is_empty() { "?" } else { h },
-                            holder["since"].as_str().unwrap_or("?"),
-                            path.display()
-                        )));
+                    if let Some(who) = live_holder(dir, &path) {
+                        return Err(Error::Config(format!("{who}; wait for it to finish, or if that process is gone, delete {}", path.display())));
                     }
                     let _ = std::fs::remove_file(&path);
                 }
@@ -68,6 +54,39 @@ impl RunLock {
         }
         Err(Error::Config(format!("{}: could not take the lock (another writer keeps taking it)", path.display())))
     }
+}
+
+/// The lock's holder when it is a live process (or another host's, or the lock is being
+/// written now), as "DIR is being written by process PID on HOST since T (run.lock)"; None
+/// when the lock is stale.
+fn live_holder(dir: &Path, path: &Path) -> Option<String> {
+    let holder: Value = std::fs::read_to_string(path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or(Value::Null);
+    let (pid, h) = (holder["pid"].as_u64(), holder["host"].as_str().unwrap_or(""));
+    let stale = match pid {
+        Some(pid) => h == host() && !alive(pid),
+        // Unreadable: half-written by a holder that died at once, or being written now.
+        None => std::fs::metadata(path).and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|d| d.as_secs() > 10)),
+    };
+    (!stale).then(|| {
+        format!(
+            "{} is being written by process {} on {} since {} (run.lock)",
+            dir.display(),
+            pid.map_or("?".into(), |p| p.to_string()),
+            if h.is_empty() { "?" } else { h },
+            holder["since"].as_str().unwrap_or("?"),
+        )
+    })
+}
+
+/// Whether a live writer holds `dir` (see [`RunLock::acquire`]): its description, else None
+/// (no lock, or a stale one). For callers that must not touch a folder another process is
+/// writing, such as `told sweep` before it clears a run folder to start over.
+pub fn held(dir: &Path) -> Option<String> {
+    let path = dir.join("run.lock");
+    if !path.exists() {
+        return None;
+    }
+    live_holder(dir, &path)
 }
 
 impl Drop for RunLock {
@@ -99,5 +118,10 @@ mod tests {
         drop(_l);
         std::fs::write(d.join("run.lock"), json!({"pid": dead, "host": "elsewhere", "since": "then"}).to_string()).unwrap();
         assert!(RunLock::acquire(&d).unwrap_err().to_string().contains("on elsewhere"));
+        assert!(super::held(&d).is_some_and(|w| w.contains("on elsewhere")), "held() sees the same holder");
+        std::fs::write(d.join("run.lock"), json!({"pid": dead, "host": host(), "since": "then"}).to_string()).unwrap();
+        assert_eq!(super::held(&d), None, "a stale lock is not held");
+        std::fs::remove_file(d.join("run.lock")).unwrap();
+        assert_eq!(super::held(&d), None);
     }
 }

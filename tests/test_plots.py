@@ -246,11 +246,12 @@ def test_evaluations_that_follow_collects_are_placed_on_the_eval_grid(tmp_path):
     # Two LightZero-style runs (evaluations after the collect that passed each multiple of 500,
     # at the step it reached; the second run's long collect steps over 1,000 and 1,500): on the
     # raw steps the two have only step 0 in common.
+    # The final evaluation, after the collect that passed max_env_step (2,000), is read at 2,000.
     for seed, steps, rets in [(100, [0, 539, 1063, 1585, 2012], [10, 20, 30, 40, 50]),
-                              (101, [0, 512, 1704, 2100], [1, 2, 3, 4])]:
+                              (101, [0, 512, 1704, 2600], [1, 2, 3, 4])]:
         write_run(tmp_path / "v" / f"seed_{seed}", seed, steps, rets)
         head = json.loads((tmp_path / "v" / f"seed_{seed}" / "run.json").read_text())
-        head["protocol"] = {"eval_every": 500}
+        head["protocol"] = {"eval_every": 500, "max_env_step": 2000}
         (tmp_path / "v" / f"seed_{seed}" / "run.json").write_text(json.dumps(head))
     v = runs.load_variant(tmp_path / "v")
     np.testing.assert_array_equal(v.steps, [0, 500, 1000, 1500, 2000])
@@ -262,6 +263,7 @@ def test_evaluations_that_follow_collects_are_placed_on_the_eval_grid(tmp_path):
     w = runs.load_variant(tmp_path / "w")
     assert not w.aligned and w.steps.tolist() == [0, 500, 1000]
     assert runs.on_grid({0.0: 1.0, 250.0: 2.0}, 250) == ({0.0: 1.0, 250.0: 2.0}, False)
+    assert max(runs.on_grid({0.0: 1.0, 512.0: 2.0, 2600.0: 4.0}, 500, 2000)[0]) == 2000, "the final evaluation is read at max_env_step"
 
 
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():

@@ -205,15 +205,16 @@ def _folder_seed(run: Path) -> int | None:
     return int(tail) if tail.isdigit() else None
 
 
-def _eval_every(head: dict) -> float | None:
-    """The evaluation interval of a run whose evaluations follow its own collects: run.json's
-    `protocol.eval_every`, written by `python -m lightzero_adapter.sez` (told's runs evaluate on
-    the grid and have none)."""
-    v = (head.get("protocol") or {}).get("eval_every")
-    return float(v) if v else None
+def _protocol(head: dict) -> tuple[float | None, float | None]:
+    """The evaluation interval and the last env step of a run whose evaluations follow its own
+    collects: run.json's `protocol.eval_every` and `protocol.max_env_step`, written by
+    `python -m lightzero_adapter.sez` (told's runs evaluate on the grid and have neither)."""
+    p = head.get("protocol") or {}
+    every, last = p.get("eval_every"), p.get("max_env_step")
+    return (float(every) if every else None), (float(last) if last else None)
 
 
-def on_grid(returns: dict[float, float], every: float) -> tuple[dict[float, float], bool]:
+def on_grid(returns: dict[float, float], every: float, last: float | None = None) -> tuple[dict[float, float], bool]:
     """A run's evaluations (step -> return) placed on the grid of multiples of `every`, and
     whether any had to move.
 
@@ -223,13 +224,16 @@ def on_grid(returns: dict[float, float], every: float) -> tuple[dict[float, floa
     Runs with evaluations off the grid are read this way: each evaluation is labelled with the
     multiple it was triggered by (the largest at or below its step: it stands for "the first
     evaluation after that many steps"), and a multiple a collect stepped over carries the
-    previous evaluation forward (what the policy was last measured at). Runs on the grid (all
-    of told's) are returned unchanged."""
+    previous evaluation forward (what the policy was last measured at). The run's final
+    evaluation, which comes after the collect that passed `last` (its `max_env_step`), is
+    labelled `last`, where told's runs end. Runs on the grid (all of told's) are returned
+    unchanged."""
     if every <= 0 or all(s % every == 0 for s in returns):
         return returns, False
     labelled: dict[float, float] = {}
     for s in sorted(returns):
-        labelled.setdefault(float(s // every * every), returns[s])
+        g = float(s // every * every)
+        labelled.setdefault(g if last is None else min(g, last), returns[s])
     out: dict[float, float] = {}
     last = None
     g = 0.0
@@ -280,8 +284,9 @@ def load_variant(
             continue
         complete += status == "complete"
         curve = {r["step"]: r["reward"] for r in rows}
-        if (every := _eval_every(head)) is not None:
-            curve, moved = on_grid(curve, every)
+        every, last = _protocol(head)
+        if every is not None:
+            curve, moved = on_grid(curve, every, last)
             aligned |= moved
         runs.append((seed if seed is not None else int(rows[0]["seed"]), curve, run, head))
     v = None

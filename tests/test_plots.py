@@ -257,13 +257,12 @@ def test_evaluations_that_follow_collects_are_placed_on_the_eval_grid(tmp_path):
     np.testing.assert_array_equal(v.steps, [0, 500, 1000, 1500, 2000])
     # each labelled by the multiple it crossed; 1,000, stepped over by seed 101, carries 512's
     np.testing.assert_array_equal(v.returns, [[10, 20, 30, 40, 50], [1, 2, 2, 3, 4]])
-    assert v.aligned
     # told's runs (no protocol block) are read as they are
     write_run(tmp_path / "w" / "seed_0", 0, [0, 500, 1000], [1, 2, 3])
     w = runs.load_variant(tmp_path / "w")
-    assert not w.aligned and w.steps.tolist() == [0, 500, 1000]
-    assert runs.on_grid({0.0: 1.0, 250.0: 2.0}, 250) == ({0.0: 1.0, 250.0: 2.0}, False)
-    assert max(runs.on_grid({0.0: 1.0, 512.0: 2.0, 2600.0: 4.0}, 500, 2000)[0]) == 2000, "the final evaluation is read at max_env_step"
+    assert w.steps.tolist() == [0, 500, 1000]
+    assert runs.on_grid({0.0: 1.0, 250.0: 2.0}, 250) == {0.0: 1.0, 250.0: 2.0}
+    assert max(runs.on_grid({0.0: 1.0, 512.0: 2.0, 2600.0: 4.0}, 500, 2000)) == 2000, "the final evaluation is read at max_env_step"
 
 
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():

@@ -155,9 +155,6 @@ class Variant:
     #: False for `[[plot.runs]]` drawn for context only (`compare = false`: other steps, other
     #: settings): no final-return panel, no window shared with the figure's runs.
     compared: bool = True
-    #: True when some run's evaluations were off its `eval_every` grid (LightZero's follow its
-    #: collects) and were placed on it by `on_grid`.
-    aligned: bool = False
 
     @property
     def n(self) -> int:
@@ -214,9 +211,8 @@ def _protocol(head: dict) -> tuple[float | None, float | None]:
     return (float(every) if every else None), (float(last) if last else None)
 
 
-def on_grid(returns: dict[float, float], every: float, last: float | None = None) -> tuple[dict[float, float], bool]:
-    """A run's evaluations (step -> return) placed on the grid of multiples of `every`, and
-    whether any had to move.
+def on_grid(returns: dict[float, float], every: float, last: float | None = None) -> dict[float, float]:
+    """A run's evaluations (step -> return) placed on the grid of multiples of `every`.
 
     LightZero evaluates after the first collect that reaches each multiple of ``eval_every``
     (``lightzero_adapter/sez.py``), at the env step that collect reached: 539 for 500, and,
@@ -229,21 +225,21 @@ def on_grid(returns: dict[float, float], every: float, last: float | None = None
     labelled `last`, where told's runs end. Runs on the grid (all of told's) are returned
     unchanged."""
     if every <= 0 or all(s % every == 0 for s in returns):
-        return returns, False
+        return returns
     labelled: dict[float, float] = {}
     for s in sorted(returns):
         g = float(s // every * every)
         labelled.setdefault(g if last is None else min(g, last), returns[s])
     out: dict[float, float] = {}
-    last = None
+    prev = None
     g = 0.0
     top = max(labelled)
     while g <= top:
-        last = labelled.get(g, last)
-        if last is not None:
-            out[g] = last
+        prev = labelled.get(g, prev)
+        if prev is not None:
+            out[g] = prev
         g += every
-    return out, True
+    return out
 
 
 def load_variant(
@@ -265,7 +261,6 @@ def load_variant(
     left_out = [] if left_out is None else left_out
     first = len(left_out)
     complete = 0
-    aligned = False
     for run in sorted(vdir.glob("seed_*"), key=lambda p: _folder_seed(p) or 0):
         if run.resolve() in exclude or not ((run / "eval.csv").exists() or (run / "run.json").exists()):
             continue
@@ -286,8 +281,7 @@ def load_variant(
         curve = {r["step"]: r["reward"] for r in rows}
         every, last = _protocol(head)
         if every is not None:
-            curve, moved = on_grid(curve, every, last)
-            aligned |= moved
+            curve = on_grid(curve, every, last)
         runs.append((seed if seed is not None else int(rows[0]["seed"]), curve, run, head))
     v = None
     if runs:
@@ -300,7 +294,6 @@ def load_variant(
                 revisions=[str(h.get("git_revision") or "unknown") for *_, h in runs],
                 seed_steps=[_seed_steps(h) for *_, h in runs],
                 left_out=left_out[first:],
-                aligned=aligned,
             )
     return v
 

@@ -130,6 +130,7 @@ class EvalRow(TypedDict):
     reward_max: float
     episodes: int
     wall_s: float
+    updates: int | None
 
 @final
 class RunWriter:
@@ -157,8 +158,9 @@ class RunWriter:
         """``run.json`` as it is now."""
     def set(self, key: str, value: Any) -> None:
         """Sets one top-level field of ``run.json``."""
-    def eval(self, step: int, returns: list[float], wall_s: float | None = None) -> EvalRow:
-        """Appends one evaluation's row (``wall_s``: default the seconds since the writer was made)."""
+    def eval(self, step: int, returns: list[float], wall_s: float | None = None, updates: int | None = None) -> EvalRow:
+        """Appends one evaluation's row (``wall_s``: default the seconds since the writer was made;
+        ``updates``: the gradient updates made before it, left empty without)."""
     def train(self, metrics: dict[str, Any]) -> None:
         """Appends one record of training metrics to ``train.jsonl``."""
     def finish(self, status: str = "complete") -> None:

@@ -20,19 +20,22 @@ from ._native import RunWriter
 __all__ = ["RunWriter", "open_run", "evaluation", "add_run_options", "run_command", "drop_checkpoints"]
 
 
-def open_run(out: str | os.PathLike[str], header: dict[str, Any], seed: int, overwrite: bool = False) -> RunWriter:
+def open_run(out: str | os.PathLike[str], header: dict[str, Any], seed: int, overwrite: bool = False,
+             resume_at: int | None = None) -> RunWriter:
     """The run folder ``out`` opened for writing: ``run.json`` holds ``header`` with the ``seed``
-    and the Python version (``python``) besides the writer's fields.
+    and the Python version (``python``) besides the writer's fields. ``resume_at``: the env step
+    a resumed run goes on from (its rows after it are dropped, the rest kept).
 
     Raises:
-        FileExistsError: ``out`` already holds a run (and not ``overwrite``), or another
-            process is writing it.
+        FileExistsError: ``out`` already holds a run (and not ``overwrite`` or ``resume_at``), or
+            another process is writing it.
     """
-    return RunWriter(str(out), {**header, "seed": int(seed), "python": platform.python_version()}, overwrite=overwrite)
+    return RunWriter(str(out), {**header, "seed": int(seed), "python": platform.python_version()}, overwrite=overwrite,
+                     resume_at=resume_at)
 
 
 def evaluation(run: RunWriter, step: int, info: dict[str, Any] | None, updates: int, source: str,
-               quiet: bool = False) -> dict[str, float]:
+               quiet: bool = False, wall_s: float | None = None) -> dict[str, float]:
     """Appends to ``run``'s ``eval.csv`` the row of a DI-engine / LightZero evaluator's ``info``
     (its ``eval_episode_return``) at env step ``step``, and returns it.
 
@@ -42,7 +45,7 @@ def evaluation(run: RunWriter, step: int, info: dict[str, Any] | None, updates: 
     returns = info.get("eval_episode_return") if info else None
     if not returns:
         raise RuntimeError(f"{source}'s evaluator returned no episode returns at env step {step}: {info!r}")
-    row = run.eval(step, [float(r) for r in returns])
+    row = run.eval(step, [float(r) for r in returns], wall_s=wall_s, updates=int(updates))
     if not quiet:
         print(f"env step {step}: eval return {row['reward']:.2f} ({row['episodes']} episodes), "
               f"{updates} updates, {row['wall_s']:.1f} s", file=sys.stderr)

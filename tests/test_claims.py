@@ -304,10 +304,12 @@ def test_episodes_to_counts_the_training_episodes_before_each_seeds_first_evalua
     c = {"test": "episodes_to", "threshold": 195, "episodes": 25, "not_tested": "the comparison with other algorithms"}
     q = claim(spec, variants=["quick"], **c)
     assert q.holds == "holds", q.text
-    assert "seed 0: 20 (first >= 195 at 500), seed 1: 25 (first >= 195 at 750), seed 2: 3 (first >= 195 at 250)" in q.text
+    # with the wall time to that evaluation (write_run's wall_s is the row's index)
+    assert ("seed 0: 20 (first >= 195 at 500, 2 s of wall time), seed 1: 25 (first >= 195 at 750, 3 s of wall time), "
+            "seed 2: 3 (first >= 195 at 250, 1 s of wall time)") in q.text
     assert "3 of 3 seeds within 25" in q.text and "not tested: the comparison with other algorithms" in q.text
     s = claim(spec, variants=["slow"], **c)
-    assert s.holds == "does not hold" and "seed 1: 26 (first >= 195 at 1,000)" in s.text and "2 of 3 seeds within 25" in s.text
+    assert s.holds == "does not hold" and "seed 1: 26 (first >= 195 at 1,000, 4 s of wall time)" in s.text and "2 of 3 seeds within 25" in s.text
     assert claims.episodes_before(spec.out / "quick" / "seed_1", 195) == (25, 750.0)
     assert claims.episodes_before(spec.out / "quick" / "seed_1", 1000) == (None, None), "never reached"
     (spec.out / "quick" / "seed_2" / "train.jsonl").unlink()

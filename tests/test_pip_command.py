@@ -54,7 +54,8 @@ def test_the_console_script_is_the_command_line(tmp_path: Path) -> None:
         ref = run([BINARY, "train", "--algo", "random", "--env", "CartPole-v1", "--seed", "4", "--steps", "200",
                    "--eval-every", "100", "--eval-episodes", "2", "--out", "b", "--quiet"], tmp_path)
         assert ref.returncode == 0, ref.stderr
-        strip = lambda p: [",".join(r.split(",")[:-1]) for r in (tmp_path / p / "eval.csv").read_text().splitlines()]  # noqa: E731
+        # eval.csv without its wall-time column (the eighth)
+        strip = lambda p: [",".join(f for i, f in enumerate(r.split(",")) if i != 7) for r in (tmp_path / p / "eval.csv").read_text().splitlines()]  # noqa: E731
         assert strip("a") == strip("b")
 
 

@@ -265,6 +265,31 @@ def test_evaluations_that_follow_collects_are_placed_on_the_eval_grid(tmp_path):
     assert max(runs.on_grid({0.0: 1.0, 512.0: 2.0, 2600.0: 4.0}, 500, 2000)) == 2000, "the final evaluation is read at max_env_step"
 
 
+def test_update_counts_are_read_where_the_files_have_them(tmp_path):
+    # a run with eval.csv's updates column, one with it empty, and one written before it
+    for seed, updates in [(0, ["0", "125", "250"]), (1, ["0", "", "250"])]:
+        d = tmp_path / "v" / f"seed_{seed}"
+        write_run(d, seed, [0, 500, 1000], [1, 2, 3])
+        lines = (d / "eval.csv").read_text().splitlines()
+        lines = [lines[0] + ",updates"] + [f"{line},{u}" for line, u in zip(lines[1:], updates)]
+        (d / "eval.csv").write_text("\n".join(lines) + "\n")
+    v = runs.load_variant(tmp_path / "v")
+    np.testing.assert_array_equal(v.updates[0], [0, 125, 250])
+    assert np.isnan(v.updates[1, 1]) and v.updates[1, 2] == 250
+    write_run(tmp_path / "w" / "seed_0", 0, [0, 500], [1, 2])
+    assert runs.load_variant(tmp_path / "w").updates is None
+    # LightZero-style evaluations off the grid: the counts are placed as the returns are
+    d = tmp_path / "lz" / "seed_0"
+    write_run(d, 0, [0, 539, 1063], [1, 2, 3])
+    lines = (d / "eval.csv").read_text().splitlines()
+    (d / "eval.csv").write_text("\n".join([lines[0] + ",updates"] + [f"{x},{u}" for x, u in zip(lines[1:], [0, 135, 266])]) + "\n")
+    head = json.loads((d / "run.json").read_text())
+    head["protocol"] = {"eval_every": 500, "max_env_step": 1000}
+    (d / "run.json").write_text(json.dumps(head))
+    lz = runs.load_variant(tmp_path / "lz")
+    assert lz.steps.tolist() == [0, 500, 1000] and lz.updates.tolist() == [[0, 135, 266]]
+
+
 def test_bootstrap_band_brackets_the_mean_and_shrinks_with_agreement():
     rng = np.random.default_rng(0)
     spread = np.array([[0.0, 0.0], [10.0, 1.0], [20.0, 2.0], [30.0, 3.0]])
@@ -355,6 +380,19 @@ def test_extra_runs_and_figure(demo):
     png = plots.plot_spec(spec, root / "figs" / "fig7.png", root)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png.stat().st_size > 20_000
+    # against updates: the demo's runs were written before the column, and the note says so
+    lay = plots.draw_updates(spec, root)
+    note = lay.ax.get_title(loc="left").replace("\n", " ")
+    assert "no update count in the runs of: ours: fast learner" in note and not lay.ax.get_lines(), note
+    assert lay.save(root / "figs" / "fig7_updates.png").stat().st_size > 10_000
+    # a variant with counts is drawn at its seeds' mean count, the others are named
+    fast = spec.variants[0]
+    fast.updates = np.array([[0, 60, 125, 190, 250], [0, 64, 125, 186, 250], [0, 62, 125, 188, 250]], dtype=float)
+    lay = plots.draw_updates(spec, root)
+    (line,) = lay.ax.get_lines()
+    np.testing.assert_allclose(line.get_xdata(), [0, 62, 125, 188, 250])
+    np.testing.assert_allclose(line.get_ydata(), fast.returns.mean(axis=0))
+    assert "ours: fast learner" not in lay.ax.get_title(loc="left").replace("\n", " ")
 
 
 def test_main_writes_every_figure_and_the_report(demo, monkeypatch):

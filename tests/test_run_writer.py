@@ -26,12 +26,14 @@ def test_a_run_folder_in_tolds_format(tmp_path: Path) -> None:
     # Python values as JSON: a non-finite float as a string, other objects as their repr.
     assert head["config"] == {"batch": 64, "stop": "inf", "path": repr(Path("x"))}
     row = w.eval(0, [-5.0, -7.0], wall_s=1.25)
-    assert row == {"step": 0, "reward": -6.0, "seed": 3, "reward_std": 1.0, "reward_min": -7.0, "reward_max": -5.0, "episodes": 2, "wall_s": 1.25}
-    w.eval(200, np.array([1.0, 2.0, 3.0]))
+    assert row == {"step": 0, "reward": -6.0, "seed": 3, "reward_std": 1.0, "reward_min": -7.0, "reward_max": -5.0, "episodes": 2, "wall_s": 1.25, "updates": None}
+    assert w.eval(200, np.array([1.0, 2.0, 3.0]), updates=50)["updates"] == 50
     w.train({"step": 10, "loss": 0.5, "ok": True})
     w.set("updates", 7)
     assert (d / "eval.csv").read_text().splitlines()[0] == ",".join(runs.EVAL_COLUMNS)
     assert [r["step"] for r in runs.read_eval(d / "eval.csv")] == [0, 200] == [r["step"] for r in w.rows]
+    # The update count where the writer gave one, left out of the row where it did not.
+    assert [r.get("updates") for r in runs.read_eval(d / "eval.csv")] == [None, 50]
     assert runs.read_train(d / "train.jsonl") == [{"step": 10, "loss": 0.5, "ok": True}]
     w.finish("complete")
     head = runs.read_header(d)

@@ -300,7 +300,8 @@ def episodes_before(run_dir: Path, threshold: float) -> tuple[int | None, float 
 
 def _episodes_to(claim: dict, vs: list[Variant], span: str) -> tuple[str, str]:
     """Every seed reaches `threshold` at an evaluation with at most `episodes` training
-    episodes finished before it."""
+    episodes finished before it (each seed's count shown with that evaluation's step and the
+    run's wall time to it, eval.csv's `wall_s`)."""
     thr, limit = claim["threshold"], claim["episodes"]
     parts, verdicts = [], []
     for v in vs:
@@ -316,7 +317,9 @@ def _episodes_to(claim: dict, vs: list[Variant], span: str) -> tuple[str, str]:
             else:
                 n += 1
                 within += count <= limit
-                per.append(f"seed {seed}: {count} (first >= {thr:g} at {step:,.0f})")
+                wall = next((r.get("wall_s") for r in read_eval(Path(d) / "eval.csv") if r["step"] == step), None)
+                at = f"{step:,.0f}" + (f", {wall:,.0f} s of wall time" if wall is not None else "")
+                per.append(f"seed {seed}: {count} (first >= {thr:g} at {at})")
                 verdicts.append("holds" if count <= limit else "does not hold")
         parts.append(f"{v.label}: training episodes before the first evaluation >= {thr:g}: " + ", ".join(per) + f"; {within} of {v.n} seeds within {limit}")
     text = "; ".join(parts) + f" {span}"

@@ -284,6 +284,34 @@ def draw_spec(spec: Spec, root: Path = Path(".")) -> Layout:
     return lay
 
 
+def draw_updates(spec: Spec, root: Path = Path(".")) -> Layout:
+    """A spec's curves against the gradient updates made before each evaluation (eval.csv's
+    `updates`; `[plot] updates_panel = true`): each curve's x is its seeds' mean count at each
+    evaluation, so runs of different update-to-data ratios are read at equal learning effort.
+    Runs whose files have no update count (written before the column) are named in the note."""
+    rng = np.random.default_rng(0)
+    curves = [(v, f"ours: {v.label}") for v in spec.variants] + [(v, v.label) for v in extra_runs(spec, root)]
+    drawn = [(v, label) for v, label in curves if v.updates is not None and np.isfinite(v.updates).all()]
+    missing = [label for v, label in curves if (v, label) not in drawn]
+    note = "x: the gradient updates before each evaluation, the mean over a curve's seeds"
+    if missing:
+        note += f"; no update count in the runs of: {'; '.join(missing)}"
+    lay = Layout.new(f"{spec.title}, against gradient updates", note, 0, legend_rows(len(drawn) + 1))
+    ax = lay.ax
+    for i, (v, label) in enumerate(drawn):
+        draw_curve(ax, v.updates.mean(axis=0), v.returns, f"{label} ({v.n} seed{'s' * (v.n != 1)})", rng,
+                   zorder=3 - 0.5 * (i >= len(spec.variants)))
+    for h in spec.plot.get("hline", []):
+        ax.axhline(h["y"], color="grey", linewidth=0.8, linestyle=":", label=h["label"])
+    ax.set_xlabel("gradient updates")
+    ax.set_ylabel(spec.plot.get("ylabel", "eval return"))
+    ax.grid(alpha=0.3)
+    if not drawn:
+        ax.text(0.5, 0.5, "no runs with an update count", transform=ax.transAxes, ha="center", va="center", color="grey")
+    lay.finish()
+    return lay
+
+
 def plot_spec(spec: Spec, out_png: Path, root: Path = Path(".")) -> Path:
     """Draws one spec's figure (`draw_spec`) into `out_png`."""
     return draw_spec(spec, root).save(out_png)
@@ -311,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
     for s in specs:
         figures[s.slug] = plot_spec(s, args.figures / f"{s.slug}.png")
         print(f"wrote {figures[s.slug]} ({sum(v.n for v in s.variants)} runs)")
+        if s.plot.get("updates_panel"):
+            print(f"wrote {draw_updates(s).save(args.figures / f'{s.slug}_updates.png')} (against gradient updates)")
     fresh_md = ""
     if args.fresh:
         from . import fresh

@@ -5,7 +5,9 @@ driven from Python through the extension's ``RunWriter``):
 
 - ``run.json``: the header (config, seed, git revision, machine, start and end time, status);
 - ``eval.csv``: one row per evaluation, ``step,reward,seed`` first (TD-MPC2's published format),
-  then ``reward_std,reward_min,reward_max,episodes,wall_s``;
+  then ``reward_std,reward_min,reward_max,episodes,wall_s,updates`` (``updates``: gradient
+  updates before the evaluation, empty where the writer did not know them; files from before
+  the column have the first eight);
 - ``train.jsonl``: one JSON object per line of training metrics.
 
 A spec's runs are ``<out>/<variant>/seed_<N>``; which variants a spec has, their folders,
@@ -34,7 +36,7 @@ import numpy as np
 from .stats import Window, final_window
 
 #: The columns of ``eval.csv``, in order.
-EVAL_COLUMNS = ("step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s")
+EVAL_COLUMNS = ("step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s", "updates")
 
 
 # --------------------------------------------------------------------------------------------
@@ -42,7 +44,8 @@ EVAL_COLUMNS = ("step", "reward", "seed", "reward_std", "reward_min", "reward_ma
 
 
 def read_eval(path: str | Path) -> list[dict[str, float]]:
-    """The rows of an ``eval.csv`` (told's or TD-MPC2's: at least ``step,reward,seed``), as floats.
+    """The rows of an ``eval.csv`` (told's or TD-MPC2's: at least ``step,reward,seed``), as floats;
+    an empty field (``updates`` a writer did not know) is left out of its row.
 
     Raises:
         ValueError: the file's first columns are not ``step,reward,seed``.
@@ -51,7 +54,7 @@ def read_eval(path: str | Path) -> list[dict[str, float]]:
         reader = csv.DictReader(f)
         if list(reader.fieldnames or [])[:3] != ["step", "reward", "seed"]:
             raise ValueError(f"{path}: not an eval.csv (columns {reader.fieldnames}; expected step,reward,seed first)")
-        return [{k: float(v) for k, v in row.items()} for row in reader]
+        return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in reader]
 
 
 def read_train(path: str | Path) -> list[dict]:
@@ -155,6 +158,9 @@ class Variant:
     #: False for `[[plot.runs]]` drawn for context only (`compare = false`: other steps, other
     #: settings): no final-return panel, no window shared with the figure's runs.
     compared: bool = True
+    #: The gradient updates made before each evaluation (seeds x steps, eval.csv's `updates`;
+    #: NaN where a run's file has none), or None when no run has the column.
+    updates: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -258,6 +264,7 @@ def load_variant(
     appended to `left_out` (when given) and to the variant's, as (folder, "incomplete" or
     "outside", why)."""
     runs = []
+    updates: list[dict[float, float]] = []
     left_out = [] if left_out is None else left_out
     first = len(left_out)
     complete = 0
@@ -279,21 +286,26 @@ def load_variant(
             continue
         complete += status == "complete"
         curve = {r["step"]: r["reward"] for r in rows}
+        counted = {r["step"]: r["updates"] for r in rows if "updates" in r}
         every, last = _protocol(head)
         if every is not None:
             curve = on_grid(curve, every, last)
+            counted = on_grid(counted, every, last) if counted else counted
         runs.append((seed if seed is not None else int(rows[0]["seed"]), curve, run, head))
+        updates.append(counted)
     v = None
     if runs:
         common = sorted(set.intersection(*(set(r) for _, r, _, _ in runs)))
         if common:
             returns = np.array([[r[s] for s in common] for _, r, _, _ in runs])
+            counts = np.array([[u.get(s, np.nan) for s in common] for u in updates]) if any(updates) else None
             v = Variant(
                 name or vdir.name, label or name or vdir.name, np.array(common), returns, [s for s, *_ in runs], complete, vdir,
                 run_dirs=[d for _, _, d, _ in runs],
                 revisions=[str(h.get("git_revision") or "unknown") for *_, h in runs],
                 seed_steps=[_seed_steps(h) for *_, h in runs],
                 left_out=left_out[first:],
+                updates=counts,
             )
     return v
 

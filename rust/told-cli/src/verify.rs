@@ -41,7 +41,8 @@ impl Verdict {
 }
 
 /// The first of `committed`'s rows that `rerun` does not repeat exactly (all columns but
-/// `wall_s`), as a [`Verdict`]; a rerun with fewer rows differs where its rows end.
+/// `wall_s`; `updates` where both rows have it), as a [`Verdict`]; a rerun with fewer rows
+/// differs where its rows end.
 pub fn compare(committed: &[EvalRow], rerun: &[EvalRow]) -> Verdict {
     for (i, c) in committed.iter().enumerate() {
         let Some(r) = rerun.get(i) else {
@@ -59,6 +60,12 @@ pub fn compare(committed: &[EvalRow], rerun: &[EvalRow]) -> Verdict {
         // Compared as numbers: the same value written by two builds may be spelt differently.
         if let Some((name, was, now)) = fields.iter().find(|(_, a, b)| a.to_bits() != b.to_bits() && !(a.is_nan() && b.is_nan())) {
             return Verdict::Differs { step: c.step, what: format!("{name} {was} committed, {now} now") };
+        }
+        // Rows written before the updates column existed have none to compare.
+        if let (Some(was), Some(now)) = (c.updates, r.updates)
+            && was != now
+        {
+            return Verdict::Differs { step: c.step, what: format!("updates {was} committed, {now} now") };
         }
     }
     Verdict::Reproduced { steps: committed.iter().map(|r| r.step).collect() }
@@ -221,7 +228,7 @@ mod tests {
     use super::*;
 
     fn row(step: u64, reward: f64) -> EvalRow {
-        EvalRow { step, reward, seed: 0, reward_std: 1.0, reward_min: reward - 1.0, reward_max: reward + 1.0, episodes: 10, wall_s: step as f64 }
+        EvalRow { step, reward, seed: 0, reward_std: 1.0, reward_min: reward - 1.0, reward_max: reward + 1.0, episodes: 10, wall_s: step as f64, updates: None }
     }
 
     #[test]
@@ -237,5 +244,14 @@ mod tests {
             v => panic!("one ulp of reward_max must differ at 250: {v:?}"),
         }
         assert!(matches!(compare(&committed, &committed[..1]), Verdict::Cannot(_)));
+        // Updates count where both rows have them; an old row without them compares the rest.
+        let counted: Vec<EvalRow> = committed.iter().map(|r| r.clone().with_updates(Some(r.step))).collect();
+        assert_eq!(compare(&committed, &counted), Verdict::Reproduced { steps: vec![0, 250] });
+        let mut fewer = counted.clone();
+        fewer[1].updates = Some(249);
+        match compare(&counted, &fewer) {
+            Verdict::Differs { step: 250, what } => assert!(what.starts_with("updates"), "{what}"),
+            v => panic!("a different update count must differ at 250: {v:?}"),
+        }
     }
 }

@@ -429,7 +429,11 @@ fn probe_records_every_evaluation_and_changes_no_number() {
     };
     let plain = run("plain", &[]);
     let probed = run("probed", &["--probe"]);
-    let rows = |d: &PathBuf| -> Vec<String> { std::fs::read_to_string(d.join("eval.csv")).unwrap().lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect() };
+    // eval.csv without its wall-time column (the eighth).
+    let rows = |d: &PathBuf| -> Vec<String> {
+        let csv = std::fs::read_to_string(d.join("eval.csv")).unwrap();
+        csv.lines().map(|l| l.split(',').enumerate().filter(|&(i, _)| i != 7).map(|(_, f)| f).collect::<Vec<_>>().join(",")).collect()
+    };
     assert_eq!(rows(&plain), rows(&probed), "the probe must not change the evaluations");
     assert_eq!(std::fs::read_to_string(plain.join("train.jsonl")).unwrap(), std::fs::read_to_string(probed.join("train.jsonl")).unwrap());
     assert!(!plain.join("probe.jsonl").exists());

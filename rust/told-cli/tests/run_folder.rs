@@ -53,10 +53,10 @@ fn head(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
 }
 
-/// eval.csv without its wall-time column, and train.jsonl: what a run computed.
+/// eval.csv without its wall-time column (the eighth), and train.jsonl: what a run computed.
 fn computed(dir: &Path) -> (Vec<String>, String) {
     let csv = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
-    let rows = csv.lines().map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string()).collect();
+    let rows = csv.lines().map(|l| l.split(',').enumerate().filter(|&(i, _)| i != 7).map(|(_, f)| f).collect::<Vec<_>>().join(",")).collect();
     (rows, std::fs::read_to_string(dir.join("train.jsonl")).unwrap())
 }
 

@@ -3,8 +3,11 @@
 //!   status; the training loop adds `time_s`, its wall time by phase), rewritten atomically
 //!   whenever it changes;
 //! - `eval.csv`: one row per evaluation, `step,reward,seed` first (TD-MPC2's published format),
-//!   then `reward_std,reward_min,reward_max,episodes,wall_s` (`wall_s`: seconds of training
-//!   wall time at the row, going on across resumes from the last row kept);
+//!   then `reward_std,reward_min,reward_max,episodes,wall_s,updates` (`wall_s`: seconds of
+//!   training wall time at the row, going on across resumes from the last row kept; `updates`:
+//!   the gradient updates made before the evaluation, empty where the writer does not know
+//!   them; files written before the column existed have eight columns and are read as such,
+//!   and a resume rewrites them with the ninth, empty, before appending);
 //! - `train.jsonl`: one JSON object per line of training metrics.
 //!
 //! Rows are flushed as they are written, so a crash loses nothing already reported, and
@@ -25,7 +28,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 /// The columns of `eval.csv`, in order.
-pub const EVAL_COLUMNS: &[&str] = &["step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s"];
+pub const EVAL_COLUMNS: &[&str] = &["step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s", "updates"];
+
+/// The columns of `eval.csv` before `updates` was added (still read).
+const EVAL_COLUMNS_V1: usize = 8;
 
 /// One evaluation: the returns of its episodes at an environment step.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,6 +44,9 @@ pub struct EvalRow {
     pub reward_max: f64,
     pub episodes: usize,
     pub wall_s: f64,
+    /// Gradient updates made before this evaluation, where the writer knows them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub updates: Option<u64>,
 }
 
 impl EvalRow {
@@ -55,12 +64,20 @@ impl EvalRow {
             reward_max: returns.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             episodes: returns.len(),
             wall_s,
+            updates: None,
         }
     }
 
+    /// The same row with the count of gradient updates made before it.
+    pub fn with_updates(mut self, updates: Option<u64>) -> Self {
+        self.updates = updates;
+        self
+    }
+
     fn csv_line(&self) -> String {
+        let updates = self.updates.map(|u| u.to_string()).unwrap_or_default();
         format!(
-            "{},{},{},{},{},{},{},{:.3}\n",
+            "{},{},{},{},{},{},{},{:.3},{updates}\n",
             self.step, self.reward, self.seed, self.reward_std, self.reward_min, self.reward_max, self.episodes, self.wall_s
         )
     }
@@ -133,6 +150,9 @@ impl RunWriter {
 
         let eval_path = dir.join("eval.csv");
         let fresh_csv = !resume || !eval_path.exists();
+        if !fresh_csv {
+            upgrade_eval_csv(&eval_path)?;
+        }
         let mut eval = OpenOptions::new().create(true).append(true).open(&eval_path).map_err(io_err(&eval_path))?;
         if fresh_csv {
             eval.set_len(0).map_err(io_err(&eval_path))?;
@@ -235,6 +255,58 @@ fn read_json(path: &Path) -> Result<Value, ResultsError> {
     serde_json::from_str(&text).map_err(|e| ResultsError::Format { path: path.to_path_buf(), msg: e.to_string() })
 }
 
+/// Keeps the rows of an `eval.csv` at env steps up to `step` (a resume recomputes the rest), and
+/// drops a last line the machine did not finish writing; a missing file is left missing.
+pub fn keep_eval_rows_until(path: &Path, step: u64) -> Result<(), ResultsError> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    // A last line without its newline was cut short by a crash: not a row.
+    let whole = if text.ends_with('\n') { text.as_str() } else { text.rsplit_once('\n').map_or("", |(a, _)| a) };
+    let mut lines = whole.lines();
+    let mut out = format!("{}\n", lines.next().unwrap_or_default());
+    for line in lines.filter(|l| !l.trim().is_empty()) {
+        let at: Option<u64> = line.split(',').next().and_then(|s| s.parse().ok());
+        if at.is_some_and(|s| s <= step) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    write_atomic(path, out.as_bytes())
+}
+
+/// Keeps the lines of a JSON-lines file (`train.jsonl`, `probe.jsonl`) whose `step` is at most
+/// `step`, and those without one; drops a last line the machine did not finish writing. A
+/// missing file is left missing.
+pub fn keep_jsonl_until(path: &Path, step: u64) -> Result<(), ResultsError> {
+    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
+    let whole = if text.ends_with('\n') { text.as_str() } else { text.rsplit_once('\n').map_or("", |(a, _)| a) };
+    let kept: String = whole
+        .lines()
+        .filter(|l| serde_json::from_str::<Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    write_atomic(path, kept.as_bytes())
+}
+
+/// Rewrites an `eval.csv` of the eight columns before `updates` with the ninth, empty, so that
+/// a resumed run appends rows of the same width as its header; a no-op on a current file.
+fn upgrade_eval_csv(path: &Path) -> Result<(), ResultsError> {
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    if header.split(',').count() != EVAL_COLUMNS_V1 {
+        return Ok(());
+    }
+    let mut out = format!("{}\n", EVAL_COLUMNS.join(","));
+    for line in lines.filter(|l| !l.trim().is_empty()) {
+        out.push_str(line);
+        out.push_str(",\n");
+    }
+    write_atomic(path, out.as_bytes())
+}
+
 /// Reads a run folder's `eval.csv` back (for checks and resumes).
 pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
     let f = File::open(path).map_err(io_err(path))?;
@@ -245,6 +317,13 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
     if cols.len() < 3 || cols[..3] != ["step", "reward", "seed"] {
         return Err(ResultsError::Format { path: path.to_path_buf(), msg: format!("expected the columns step,reward,seed first, found '{header}'") });
     }
+    let width = cols.len();
+    if width != EVAL_COLUMNS.len() && width != EVAL_COLUMNS_V1 {
+        return Err(ResultsError::Format {
+            path: path.to_path_buf(),
+            msg: format!("expected the columns {} (or the first eight of them), found '{header}'", EVAL_COLUMNS.join(",")),
+        });
+    }
     for (i, line) in lines.enumerate() {
         let line = line.map_err(io_err(path))?;
         if line.trim().is_empty() {
@@ -252,7 +331,7 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
         }
         let bad = |msg: &str| ResultsError::Format { path: path.to_path_buf(), msg: format!("line {}: {msg}: '{line}'", i + 2) };
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != EVAL_COLUMNS.len() {
+        if f.len() != width {
             return Err(bad("wrong number of fields"));
         }
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad("not a number"));
@@ -265,6 +344,10 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>, ResultsError> {
             reward_max: num(5)?,
             episodes: f[6].parse().map_err(|_| bad("bad episodes"))?,
             wall_s: num(7)?,
+            updates: match f.get(8).map(|u| u.trim()) {
+                None | Some("") => None,
+                Some(u) => Some(u.parse().map_err(|_| bad("bad updates"))?),
+            },
         });
     }
     Ok(rows)
@@ -441,6 +524,29 @@ mod tests {
         fs::write(dir.join("eval.csv"), "reward,step\n1,2\n").unwrap();
         let err = read_eval_csv(&dir.join("eval.csv")).err().unwrap().to_string();
         assert!(err.contains("step,reward,seed"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn eight_column_files_are_read_and_a_resume_widens_them() {
+        let dir = tmpdir("v1");
+        fs::create_dir_all(&dir).unwrap();
+        let old = "step,reward,seed,reward_std,reward_min,reward_max,episodes,wall_s\n0,-6,7,1,-7,-5,2,1.000\n";
+        fs::write(dir.join("eval.csv"), old).unwrap();
+        fs::write(dir.join("run.json"), r#"{"seed": 7}"#).unwrap();
+        let rows = read_eval_csv(&dir.join("eval.csv")).unwrap();
+        assert_eq!((rows.len(), rows[0].reward, rows[0].updates), (1, -6.0, None));
+        let mut w = RunWriter::create(&dir, json!({"config": {}, "seed": 7}), true).unwrap();
+        w.eval(&EvalRow::from_returns(100, 7, &[-1.0], 2.0).with_updates(Some(25))).unwrap();
+        drop(w);
+        let text = fs::read_to_string(dir.join("eval.csv")).unwrap();
+        let widths: Vec<usize> = text.lines().map(|l| l.split(',').count()).collect();
+        assert_eq!(widths, [9, 9, 9], "{text}");
+        let rows = read_eval_csv(&dir.join("eval.csv")).unwrap();
+        assert_eq!((rows[0].updates, rows[1].step, rows[1].updates), (None, 100, Some(25)));
+        // A row of another width than its header is refused.
+        fs::write(dir.join("eval.csv"), format!("{}\n0,1,2\n", EVAL_COLUMNS.join(","))).unwrap();
+        assert!(read_eval_csv(&dir.join("eval.csv")).err().unwrap().to_string().contains("wrong number of fields"));
         fs::remove_dir_all(&dir).unwrap();
     }
 }

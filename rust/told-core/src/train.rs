@@ -26,7 +26,7 @@ use crate::agent::{Agent, Transition};
 use crate::checkpoint::{self, Which};
 use crate::eval::{derive_seed, eval_seed, evaluate, evaluate_probed};
 use crate::progress::Progress;
-use crate::results::{EvalRow, RunWriter, read_eval_csv, write_atomic};
+use crate::results::{EvalRow, RunWriter, read_eval_csv};
 
 /// How long to train and how to evaluate and checkpoint (SPEC §4).
 #[derive(Clone, Debug)]
@@ -115,47 +115,11 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     out
 }
 
-/// Drops a last line that was cut short (no newline: a write the machine did not finish).
-fn drop_partial_line(path: &Path) -> crate::Result<()> {
-    if let Ok(text) = std::fs::read_to_string(path)
-        && !text.is_empty()
-        && !text.ends_with('\n')
-    {
-        let keep = text.rfind('\n').map_or(0, |i| i + 1);
-        write_atomic(path, &text.as_bytes()[..keep])?;
-    }
-    Ok(())
-}
-
 /// Drops rows written after the checkpoint (they are recomputed identically on resume).
 fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
-    let eval_path = run_dir.join("eval.csv");
-    drop_partial_line(&eval_path)?;
-    if eval_path.exists() {
-        let rows = read_eval_csv(&eval_path)?;
-        let text = std::fs::read_to_string(&eval_path).unwrap_or_default();
-        let mut lines = text.lines();
-        let mut out = String::from(lines.next().unwrap_or_default());
-        out.push('\n');
-        for (row, line) in rows.iter().zip(lines.filter(|l| !l.trim().is_empty())) {
-            if row.step <= step {
-                out.push_str(line);
-                out.push('\n');
-            }
-        }
-        write_atomic(&eval_path, out.as_bytes())?;
-    }
+    crate::results::keep_eval_rows_until(&run_dir.join("eval.csv"), step)?;
     for name in ["train.jsonl", PROBE_FILE] {
-        let path = run_dir.join(name);
-        drop_partial_line(&path)?;
-        if let Ok(text) = std::fs::read_to_string(&path) {
-            let kept: String = text
-                .lines()
-                .filter(|l| serde_json::from_str::<serde_json::Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))
-                .map(|l| format!("{l}\n"))
-                .collect();
-            write_atomic(&path, kept.as_bytes())?;
-        }
+        crate::results::keep_jsonl_until(&run_dir.join(name), step)?;
     }
     Ok(())
 }
@@ -356,7 +320,8 @@ impl Evaluations {
         } else {
             timed(&mut times.eval, || evaluate(agent, eval_envs, &seeds))?
         };
-        let row = EvalRow::from_returns(step, opts.seed, &returns, self.wall_before + self.start.elapsed().as_secs_f64());
+        let row = EvalRow::from_returns(step, opts.seed, &returns, self.wall_before + self.start.elapsed().as_secs_f64())
+            .with_updates(agent.learner().map(|l| l.updates()));
         times.total = self.start.elapsed().as_secs_f64();
         writer.set("time_s", serde_json::to_value(&*times).expect("serialisable"))?;
         writer.eval(&row)?;

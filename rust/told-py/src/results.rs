@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use pyo3::exceptions::{PyFileExistsError, PyOSError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyFileExistsError, PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use serde_json::{Map, Number, Value, json};
@@ -87,6 +87,7 @@ fn row_dict<'py>(py: Python<'py>, row: &EvalRow) -> PyResult<Bound<'py, PyDict>>
     d.set_item("reward_max", row.reward_max)?;
     d.set_item("episodes", row.episodes)?;
     d.set_item("wall_s", row.wall_s)?;
+    d.set_item("updates", row.updates)?;
     Ok(d)
 }
 
@@ -99,7 +100,10 @@ fn row_dict<'py>(py: Python<'py>, row: &EvalRow) -> PyResult<Bound<'py, PyDict>>
 /// `end_time`, `status`, `git_revision`, `machine`, `command`), and at least `seed` (a
 /// non-negative integer: the `seed` column). The writer holds the folder's `run.lock` until
 /// `finish`; a folder that already holds a run is refused (FileExistsError) unless
-/// `overwrite` (its run.json, eval.csv and train.jsonl are replaced).
+/// `overwrite` (its run.json, eval.csv and train.jsonl are replaced), or `resume_at` (the
+/// env step of the state a run goes on from: its eval.csv rows and train.jsonl lines after
+/// that step are dropped,
+/// run.json keeps its start time and gains `resumed_at`, and new rows are appended).
 #[pyclass(module = "lightzero_adapter._native", unsendable)]
 pub struct RunWriter {
     writer: Option<results::RunWriter>,
@@ -123,13 +127,23 @@ impl RunWriter {
 #[pymethods]
 impl RunWriter {
     #[new]
-    #[pyo3(signature = (dir, header, overwrite = false))]
-    fn new(dir: PathBuf, header: &Bound<'_, PyDict>, overwrite: bool) -> PyResult<Self> {
+    #[pyo3(signature = (dir, header, overwrite = false, resume_at = None))]
+    fn new(dir: PathBuf, header: &Bound<'_, PyDict>, overwrite: bool, resume_at: Option<u64>) -> PyResult<Self> {
         let header = to_json(header.as_any())?;
         let seed = header.get("seed").and_then(Value::as_u64).ok_or_else(|| {
             PyValueError::new_err(format!("the run header needs `seed`, a non-negative integer (got {})", header.get("seed").unwrap_or(&Value::Null)))
         })?;
         let lock = RunLock::acquire(&dir).map_err(|e| PyFileExistsError::new_err(e.to_string()))?;
+        if let Some(step) = resume_at {
+            // The rows after the state resumed from are computed again.
+            if !dir.join("run.json").exists() {
+                return Err(PyFileNotFoundError::new_err(format!("{} holds no run to resume (no run.json)", dir.display())));
+            }
+            results::keep_eval_rows_until(&dir.join("eval.csv"), step).map_err(to_py)?;
+            results::keep_jsonl_until(&dir.join("train.jsonl"), step).map_err(to_py)?;
+            let writer = results::RunWriter::create(&dir, header, true).map_err(to_py)?;
+            return Ok(RunWriter { writer: Some(writer), lock: Some(lock), dir, seed, start: Instant::now() });
+        }
         if dir.join("run.json").exists() {
             if !overwrite {
                 return Err(PyFileExistsError::new_err(format!(
@@ -156,13 +170,14 @@ impl RunWriter {
     }
 
     /// Appends the row of one evaluation at env step `step` (its episodes' returns) to
-    /// `eval.csv` and returns it; `wall_s` defaults to the seconds since the writer was made.
-    #[pyo3(signature = (step, returns, wall_s = None))]
-    fn eval<'py>(&mut self, py: Python<'py>, step: u64, returns: Vec<f64>, wall_s: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
+    /// `eval.csv` and returns it; `wall_s` defaults to the seconds since the writer was made;
+    /// `updates`: the gradient updates made before it (the column is left empty without).
+    #[pyo3(signature = (step, returns, wall_s = None, updates = None))]
+    fn eval<'py>(&mut self, py: Python<'py>, step: u64, returns: Vec<f64>, wall_s: Option<f64>, updates: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
         if returns.is_empty() {
             return Err(PyValueError::new_err(format!("the evaluation at env step {step} has no episode returns")));
         }
-        let row = EvalRow::from_returns(step, self.seed, &returns, wall_s.unwrap_or_else(|| self.elapsed()));
+        let row = EvalRow::from_returns(step, self.seed, &returns, wall_s.unwrap_or_else(|| self.elapsed())).with_updates(updates);
         self.open()?.eval(&row).map_err(to_py)?;
         row_dict(py, &row)
     }

@@ -48,6 +48,9 @@ the types, dtypes and shapes leaf by leaf against LightZero 0.2.0's classes):
   seeded with the episode seed, so ``random_action`` is reproducible. Unlike LightZero's
   ``cartpole_lightzero``, whose ``reset`` never passes its seed on, every ``told_*`` env is
   seeded.
+- Pickling (DI-engine's env managers pickle their envs, and so does a LightZero run's resume
+  state, ``lightzero_adapter.sez``): an env pickled mid-episode goes on after unpickling as the
+  original would, to the same end of the episode (its time limit included), and resets as it.
 
 DI-engine's own checker (``ding.envs.env.env_implementation_check.check_all``) walks the
 observation as arrays and wants rewards of ``reward_space``'s shape (1,), so a LightZero env
@@ -213,6 +216,8 @@ class ToldEnv(BaseEnv):
         self._init_flag = True
         self._timestep = 0
         self._eval_episode_return = 0.0
+        self._in_episode = False
+        self._own_time_limit = False
 
     @classmethod
     def _check_keys(cls, cfg: dict) -> None:
@@ -284,6 +289,8 @@ class ToldEnv(BaseEnv):
         obs = self._inner.reset(seed)
         self._eval_episode_return = 0.0
         self._timestep = 0
+        self._in_episode = True
+        self._own_time_limit = False
         return self._obs(obs)
 
     def step(self, action: Any) -> BaseEnvTimestep:
@@ -298,7 +305,14 @@ class ToldEnv(BaseEnv):
         if self._cfg.get("rew_clip", False):
             rew = max(-10.0, float(rew))
         self._timestep += 1
+        if self._own_time_limit and not terminated:
+            # an episode restored from a pickle: the new task env counts its steps from the
+            # restore, so the time limit is read from the episode's own count
+            limit = self._inner.max_episode_steps
+            truncated = bool(truncated or (limit is not None and self._timestep >= limit))
         done = bool(terminated or truncated)
+        if done:
+            self._in_episode = False
         info: dict[str, Any] = {"terminated": bool(terminated), "truncated": bool(truncated)}
         if done:
             info["eval_episode_return"] = self._eval_episode_return
@@ -308,6 +322,49 @@ class ToldEnv(BaseEnv):
             out["timestep"] = np.array(out["timestep"], dtype=np.int64)
         reward: Any = float(rew) if self._reward_type == "float" else np.array(rew, dtype=np.float32)
         return BaseEnvTimestep(out, reward, done, info)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What pickling keeps. DI-engine's env managers, and so a LightZero run's resume state
+        (``lightzero_adapter.sez``), pickle their envs; a told-native task env cannot be pickled
+        itself, so its place holds its simulator state when an episode is under way (``state()``:
+        the episode goes on from there after unpickling) and nothing between episodes.
+
+        Raises:
+            TypeError: an episode is under way on a task env that cannot give its state
+                (``state()`` of a Box2D env): it cannot be saved mid-episode.
+        """
+        d = dict(self.__dict__)
+        if isinstance(self._inner, _native.NativeEnv):
+            d["_inner"] = None
+            d["_inner_state"] = None
+            if self._in_episode:
+                try:
+                    d["_inner_state"] = np.asarray(self._inner.state(), dtype=np.float64)
+                except NotImplementedError:
+                    raise TypeError(
+                        f"{type(self).__name__}({self._env_id}): an episode under way cannot be pickled: its "
+                        f"{self._inner.backend} task env has no state(); pickle it between episodes"
+                    ) from None
+        return d
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        """Unpickles: a told-native task env is made afresh and, mid-episode, put back in its
+        state (reset with the episode's seed, then ``set_state``); the episode's time limit
+        then counts from the episode's own steps."""
+        state = d.pop("_inner_state", None)
+        self.__dict__.update(d)
+        if self._inner is None:
+            self._inner = self._make_inner()
+            if state is not None:
+                self._inner.reset(getattr(self, "_seed", None))
+                if self._timestep > 0:
+                    # as in gymnasium, a state set before an episode's first step keeps the
+                    # float32 of reset's draw (Acrobot, MountainCar): one step first, so that a
+                    # later state is set at float64, as it was
+                    space = self._task_action_space
+                    self._inner.step(0 if isinstance(space, gymnasium.spaces.Discrete) else np.zeros(space.shape, np.float32))
+                self._inner.set_state(state)
+                self._own_time_limit = True
 
     def random_action(self) -> np.ndarray:
         """A uniformly random action: int64 of shape (1,) (discrete) or float32 of the space's shape."""

@@ -21,9 +21,18 @@ game buffer, ``replay_ratio``-driven updates) with the zoo config of that task a
 
 The update-to-data ratio is LightZero's: ``replay_ratio`` updates per collected transition
 (``update_per_collect`` None), measured and written to ``run.json`` (``updates``,
-``env_steps``, ``update_to_data``). ``eval.csv`` has told's columns; the seeds are
-LightZero's (collector envs ``seed + i`` with dynamic seeds, evaluator envs ``seed + i``
-without, ``set_pkg_seed(seed)``).
+``env_steps``, ``update_to_data``). ``eval.csv`` has told's columns (``updates``: the
+learner's iterations at each evaluation), ``train.jsonl`` a line a training episode (its number,
+the env step of the collect that finished it, the learner's iterations then); the seeds are LightZero's (collector envs
+``seed + i`` with dynamic seeds, evaluator envs ``seed + i`` without, ``set_pkg_seed(seed)``).
+
+After every evaluation the run saves what it needs to go on (``lightzero/resume.pt``, replaced
+atomically): the learner's model, target model, optimiser and learning-rate schedule, the
+target network's update count, the learner's iteration, the replay buffer, the collector's
+counters and its envs as they stand, and the Python, NumPy and torch random states.
+``--resume`` goes on from it (the rows after it are computed again); it refuses a state saved
+by a run of another task, algorithm, seed, protocol or config change. The state is removed when
+the run completes.
 """
 
 from __future__ import annotations
@@ -95,14 +104,23 @@ def zoo_config(env: str, algo: str) -> tuple[Any, Any, str]:
     return copy.deepcopy(mod.main_config), copy.deepcopy(mod.create_config), ZOO_CONFIGS[key]
 
 
+#: Where a run keeps the state it resumes from, inside its ``lightzero`` folder.
+RESUME_STATE = "resume.pt"
+
+
 def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], algo: str = "sampled_efficientzero",
         eval_every: int = 1000, eval_episodes: int = 10, overwrite: bool = False,
-        quiet: bool = False, changes: dict[str, Any] | None = None) -> list[dict[str, float]]:
+        quiet: bool = False, changes: dict[str, Any] | None = None, resume: bool = False) -> list[dict[str, float]]:
     """One LightZero run on told's protocol (see the module docs); returns the eval rows written.
 
     ``changes``: further changes to the zoo config, ``{"policy.num_simulations": 8, ...}``
     (``create.``-prefixed paths change ``create_config``), applied after the protocol's and
-    listed with them in ``run.json``.
+    listed with them in ``run.json``. ``resume``: go on from the state the run in ``out`` saved
+    at its last evaluation.
+
+    Raises:
+        FileNotFoundError: ``resume`` and ``out`` holds no saved state.
+        ValueError: ``resume`` and the saved state is another run's.
     """
     extra_changes = dict(changes or {})
     import torch
@@ -154,11 +172,18 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
     # DI-engine writes its logs and checkpoints under "./" + exp_name: relative to the working
     # directory, so that they land in the run folder wherever it is
     main_cfg.exp_name = os.path.relpath(out / "lightzero")
+    state_path = out / "lightzero" / RESUME_STATE
+    identity = {"algo": algo, "env": env, "seed": seed, "max_env_step": max_env_step, "eval_every": eval_every,
+                "eval_episodes": eval_episodes, "changes": {k: v["here"] for k, v in changes.items()}}
+    saved = _load_state(state_path, identity) if resume else None
 
     if quiet:
         logging.getLogger().setLevel(logging.WARNING)
     main_cfg.policy.device = "cpu"
-    cfg = compile_config(main_cfg, seed=seed, env=None, auto=True, create_cfg=create_cfg, save_cfg=True)
+    # A resumed run keeps writing DI-engine's logs where they are (a fresh one into a folder that
+    # has them gets a new, dated one, as DI-engine does).
+    cfg = compile_config(main_cfg, seed=seed, env=None, auto=True, create_cfg=create_cfg, save_cfg=True,
+                         renew_dir=saved is None)
     GameBuffer = getattr(mcts, _GAME_BUFFERS[algo])  # noqa: N806 (a class)
     env_fn, collector_env_cfg, evaluator_env_cfg = get_vec_env_setting(cfg.env)
     collector_env = create_env_manager(cfg.env.manager, [partial(env_fn, cfg=c) for c in collector_env_cfg])
@@ -186,20 +211,47 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
         "lightzero_version": _version("lightzero"), "ding_version": _version("DI-engine"),
         "main_config": main_cfg, "create_config": create_cfg,
     }
-    rundir = open_run(out, header, seed, overwrite=overwrite)
+    if saved is not None:
+        rundir = open_run(out, header, seed, resume_at=saved["step"])
+        replay_buffer = saved["replay_buffer"]
+        _restore(saved, policy, learner, collector, collector_env)
+        next_eval, wall_before = saved["next_eval"], saved["wall_s"]
+    else:
+        rundir = open_run(out, header, seed, overwrite=overwrite)
+        next_eval, wall_before = eval_every, 0.0
+    t0 = time.monotonic()
+
+    def wall() -> float:
+        # the run's training wall time: what the saved state had, and this process's since
+        return wall_before + time.monotonic() - t0
+
+    def save() -> None:
+        _save_state(state_path, identity, collector.envstep, next_eval, wall(), policy, learner, collector,
+                    collector_env, replay_buffer)
 
     def evaluate() -> None:
         _, info = evaluator.eval(None, learner.train_iter, collector.envstep)
-        evaluation(rundir, collector.envstep, info, learner.train_iter, "LightZero", quiet)
+        wall_s = round(wall(), 3)
+        evaluation(rundir, collector.envstep, info, learner.train_iter, "LightZero", quiet, wall_s=wall_s)
         rundir.set("updates", learner.train_iter)
 
+    logged = [collector._total_episode_count]
+
+    def log_episodes() -> None:
+        # train.jsonl: an `episode` line per episode a collect finished, at its last env step
+        # (what told train logs at each episode end; `claims.episodes_before` counts them)
+        for episode in range(logged[0], collector._total_episode_count):
+            rundir.train({"episode": episode, "step": collector.envstep, "updates": learner.train_iter})
+        logged[0] = collector._total_episode_count
+
     learner.call_hook("before_run")
-    t0 = time.monotonic()
     try:
-        if pc.random_collect_episode_num > 0:
-            random_collect(pc, policy, LightZeroRandomPolicy, collector, collector_env, replay_buffer)
-        evaluate()
-        next_eval = eval_every
+        if saved is None:
+            if pc.random_collect_episode_num > 0:
+                random_collect(pc, policy, LightZeroRandomPolicy, collector, collector_env, replay_buffer)
+                log_episodes()
+            evaluate()
+            save()
         while collector.envstep < max_env_step:
             kwargs: dict[str, Any] = {
                 "temperature": visit_count_temperature(pc.manual_temperature_decay, pc.fixed_temperature_value,
@@ -212,6 +264,7 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
             else:
                 kwargs["epsilon"] = 0.0
             new_data = collector.collect(train_iter=learner.train_iter, policy_kwargs=kwargs)
+            log_episodes()
             update_per_collect = calculate_update_per_collect(cfg, new_data)
             replay_buffer.push_game_segments(new_data)
             replay_buffer.remove_oldest_data_to_fit()
@@ -226,6 +279,8 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
                 evaluate()
                 while next_eval <= collector.envstep:
                     next_eval += eval_every
+                if collector.envstep < max_env_step:
+                    save()
     except BaseException as e:
         rundir.finish(f"failed: {e!r}")
         raise
@@ -238,9 +293,90 @@ def run(env: str, seed: int, max_env_step: int, out: str | os.PathLike[str], alg
     rundir.set("updates", learner.train_iter)
     rundir.set("env_steps", steps)
     rundir.set("update_to_data", round(learner.train_iter / steps, 4) if steps else None)
-    rundir.set("train_wall_s", round(time.monotonic() - t0, 3))
+    rundir.set("train_wall_s", round(wall(), 3))
     rundir.finish("complete")
+    state_path.unlink(missing_ok=True)
     return rundir.rows
+
+
+#: What of the collector's env manager a resume builds afresh (its env factories, reference env
+#: and config) rather than saves: the rest (the envs as they stand, their states, seeds, episode
+#: counts and ready observations) is saved and put back.
+_ENV_MANAGER_REBUILT = ("_env_fn", "_env_ref", "_cfg")
+
+#: The collector's counters a resume restores (the rest of its state is made afresh by each collect).
+_COLLECTOR_FIELDS = ("_total_envstep_count", "_total_episode_count", "_total_duration", "_last_train_iter",
+                     "_env_info", "_episode_info")
+
+
+def _save_state(path: Path, identity: dict[str, Any], step: int, next_eval: int, wall_s: float, policy: Any,
+                learner: Any, collector: Any, collector_env: Any, replay_buffer: Any) -> None:
+    """Writes what a resume needs (see the module docs) to ``path``, atomically."""
+    import random
+
+    import numpy as np
+    import torch
+
+    state = {
+        "identity": identity, "step": step, "next_eval": next_eval, "wall_s": wall_s,
+        "learn": policy._state_dict_learn(),
+        "target_update_count": getattr(policy._target_model, "_update_count", None),
+        "lr_scheduler": policy.lr_scheduler.state_dict() if hasattr(policy, "lr_scheduler") else None,
+        "train_iter": learner.train_iter,
+        "collector": {k: copy.deepcopy(getattr(collector, k)) for k in _COLLECTOR_FIELDS},
+        "collector_env": {k: v for k, v in vars(collector_env).items() if k not in _ENV_MANAGER_REBUILT},
+        "replay_buffer": replay_buffer,
+        "rng": {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp.{os.getpid()}")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def _load_state(path: Path, identity: dict[str, Any]) -> dict[str, Any]:
+    """The state saved at ``path``, checked to be the run ``identity`` describes.
+
+    Raises:
+        FileNotFoundError: there is none.
+        ValueError: it is another run's (the first difference named).
+    """
+    import torch
+
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: the run saved no state to resume from; "
+                                "start it over with --overwrite")
+    saved = torch.load(path, weights_only=False)
+    have = saved.get("identity", {})
+    for key in sorted(set(identity) | set(have)):
+        if have.get(key) != identity.get(key):
+            raise ValueError(f"{path} is the state of another run ({key}: {have.get(key)!r} there, {identity.get(key)!r} "
+                             "here); start over with --overwrite, or choose another --out")
+    return saved
+
+
+def _restore(saved: dict[str, Any], policy: Any, learner: Any, collector: Any, collector_env: Any) -> None:
+    """Puts a saved state back into a freshly built run (its envs and buffer are the saved ones)."""
+    import random
+
+    import numpy as np
+    import torch
+
+    policy._load_state_dict_learn(saved["learn"])
+    if saved["target_update_count"] is not None:
+        policy._target_model._update_count = saved["target_update_count"]
+    if saved["lr_scheduler"] is not None:
+        policy.lr_scheduler.load_state_dict(saved["lr_scheduler"])
+    learner._last_iter.update(saved["train_iter"])
+    for env in getattr(collector_env, "_envs", []):  # the envs the fresh manager launched
+        env.close()
+    for k, v in saved["collector_env"].items():
+        setattr(collector_env, k, v)
+    for k, v in saved["collector"].items():
+        setattr(collector, k, v)
+    random.setstate(saved["rng"]["python"])
+    np.random.set_state(saved["rng"]["numpy"])
+    torch.set_rng_state(saved["rng"]["torch"])
 
 
 def _version(dist: str) -> str | None:
@@ -266,7 +402,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="a further change to the zoo config, e.g. policy.replay_ratio=1.0 (the value read as JSON, "
                          "else as a string; create.-prefixed paths change create_config); listed in run.json's changes")
     add_run_options(ap, "results/tmp/sez/<env>_<algo>/seed_<S>")
+    ap.add_argument("--resume", action="store_true",
+                    help="go on from the state the run in --out saved at its last evaluation (lightzero/resume.pt)")
     a = ap.parse_args(argv)
+    if a.resume and a.overwrite:
+        print("lightzero_adapter.sez: --resume goes on with the run in --out and --overwrite replaces it; give one",
+              file=sys.stderr)
+        return 2
     try:
         changes = parse_changes(a.set)
     except ValueError as e:
@@ -275,7 +417,8 @@ def main(argv: list[str] | None = None) -> int:
     algo = _ALIASES.get(a.algo, a.algo)
     out = a.out or os.path.join("results", "tmp", "sez", f"{a.env}_{algo}", f"seed_{a.seed}")
     return run_command("lightzero_adapter.sez", out, lambda: run(a.env, a.seed, a.max_env_step, out, algo, a.eval_every,
-                                                                  a.eval_episodes, a.overwrite, a.quiet, changes))
+                                                                  a.eval_episodes, a.overwrite, a.quiet, changes,
+                                                                  a.resume))
 
 
 def parse_changes(items: list[str]) -> dict[str, Any]:

@@ -186,6 +186,42 @@ def test_info_tells_termination_from_the_time_limit() -> None:
     assert t.obs["timestep"] == 200
 
 
+@pytest.mark.parametrize("case", ["told_pendulum", "told_cartpole_v1", "told_acrobot", "told_mountaincar"])
+def test_an_env_pickled_mid_episode_goes_on_as_the_original_does(case: str) -> None:
+    """DI-engine's env managers, and so a LightZero run's resume state, pickle their envs: a copy
+    taken mid-episode steps as the original does, and ends the episode at the same step (the
+    time limit too), then resets as the original does."""
+    import pickle
+
+    rng = np.random.default_rng(0)
+    env = _make(case)
+    env.seed(7, dynamic_seed=True)
+    discrete = env._discrete
+    actions = [np.array([rng.integers(2)]) if discrete else rng.uniform(-1, 1, 1).astype(np.float32) for _ in range(700)]
+    env.reset()
+    for a in actions[:150]:
+        t = env.step(a)
+        if t.done:
+            env.reset()
+    copy = pickle.loads(pickle.dumps(env))
+    np.random.seed(11)  # the dynamic seed of the next reset is drawn from numpy's global state
+
+    def rest(e: Any) -> list[tuple[Any, ...]]:
+        np.random.seed(11)
+        out = []
+        for a in actions[150:]:
+            t = e.step(a)
+            out.append((t.obs["observation"].tolist(), float(np.asarray(t.reward).reshape(-1)[0]), t.done, t.obs["timestep"],
+                        t.info.get("truncated")))
+            if t.done:
+                out.append(e.reset()["observation"].tolist())
+        return out
+
+    theirs, ours = rest(env), rest(copy)
+    assert ours == theirs
+    assert any(r[4] for r in theirs if isinstance(r, tuple)) or case != "told_pendulum"  # a time limit was crossed
+
+
 @pytest.mark.parametrize(
     ("case", "action", "match"),
     [

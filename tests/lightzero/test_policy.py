@@ -55,8 +55,11 @@ def test_a_short_collect_evaluate_learn_cycle_on_lightzeros_env(tmp_path: Path, 
     assert (tmp_path / "run" / "ding" / "log").is_dir() and not (tmp_path / "run" / "ding" / "ckpt").exists()
     assert [r["step"] for r in _rows(tmp_path / "run")] == ["0", "20", "40"]
     assert list(_rows(tmp_path / "run")[0]) == [
-        "step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s",
+        "step", "reward", "seed", "reward_std", "reward_min", "reward_max", "episodes", "wall_s", "updates",
     ]
+    # the updates made before each evaluation: none before the first, all of them before the last
+    updates = [int(r["updates"]) for r in _rows(tmp_path / "run")]
+    assert updates[0] == 0 and updates[-1] == head["updates"] and updates == sorted(updates)
 
 
 def test_told_zero_runs_through_the_same_pipeline(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from lightzero_adapter import sez
-from told_harness.runs import read_eval
+from told_harness.runs import read_eval, read_train
 
 
 def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path: Path) -> None:
@@ -39,6 +39,65 @@ def test_sez_on_pendulum_evaluates_on_our_cadence_and_writes_our_format(tmp_path
     assert head["changes"]["env.stop_value"]["here"] == "inf" and head["seed"] == 1 and head["python"]
     assert (tmp_path / "run" / "train.jsonl").exists() and not (tmp_path / "run" / "run.lock").exists()
     assert (tmp_path / "run" / "lightzero" / "log").is_dir() and not (tmp_path / "run" / "lightzero" / "ckpt").exists()
+
+
+def test_an_interrupted_run_resumes_from_the_state_of_its_last_evaluation(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+    import torch
+
+    small = {"policy.num_simulations": 8, "policy.batch_size": 64}
+    out = tmp_path / "run"
+    args = dict(env="pendulum", seed=1, max_env_step=400, out=out, eval_every=200, eval_episodes=1, quiet=True, changes=small)
+    real_save, saves = sez._save_state, []
+
+    def save_then_stop(*a: object, **k: object) -> None:
+        real_save(*a, **k)
+        saves.append(1)
+        if len(saves) == 2:  # the state of the evaluation at env step 200
+            raise KeyboardInterrupt("interrupted after the second saved state")
+
+    monkeypatch.setattr(sez, "_save_state", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        sez.run(**args)
+    state = out / "lightzero" / sez.RESUME_STATE
+    assert state.exists()
+    kept = (out / "eval.csv").read_text()
+    assert [r["step"] for r in read_eval(out / "eval.csv")] == [0, 200]
+    # another run's state is refused, naming the difference
+    with pytest.raises(ValueError, match="seed: 1 there, 2 here"):
+        sez.run(**{**args, "seed": 2}, resume=True)
+    monkeypatch.setattr(sez, "_save_state", real_save)
+
+    # the saved models, counters and random states are the ones the resumed run starts from
+    real_restore, seen = sez._restore, {}
+
+    def restore_and_look(saved: dict, policy: object, learner: object, collector: object, env: object) -> None:
+        real_restore(saved, policy, learner, collector, env)
+        now = policy._state_dict_learn()
+        seen["same_model"] = all(torch.equal(now["model"][k], v) for k, v in saved["learn"]["model"].items())
+        seen["same_target"] = all(torch.equal(now["target_model"][k], v) for k, v in saved["learn"]["target_model"].items())
+        seen["same_numpy_rng"] = all(np.array_equal(a, b) for a, b in zip(np.random.get_state(), saved["rng"]["numpy"]))
+        seen["iters"] = (learner.train_iter, collector.envstep, saved["step"])
+        seen["transitions"] = saved["replay_buffer"].get_num_of_transitions()
+
+    monkeypatch.setattr(sez, "_restore", restore_and_look)
+    rows = sez.run(**args, resume=True)
+    assert seen["same_model"] and seen["same_target"] and seen["same_numpy_rng"], seen
+    assert seen["iters"] == (50, 200, 200) and seen["transitions"] == 200, seen
+    # the rows up to the state kept as they were, the rest appended; the learner's iterations
+    # go on from the state's (0.25 updates per env step), not from 0
+    assert (out / "eval.csv").read_text().startswith(kept)
+    assert [(r["step"], r["updates"]) for r in rows] == [(0, 0), (200, 50), (400, 100)]
+    head = json.loads((out / "run.json").read_text())
+    assert head["status"] == "complete" and len(head["resumed_at"]) == 1 and head["updates"] == 100
+    # one 200-step episode a collect, logged once each across the resume
+    episodes = [(r["episode"], r["step"]) for r in read_train(out / "train.jsonl")]
+    assert episodes == [(0, 200), (1, 400)], episodes
+    # DI-engine's logs go on in the same folder; the state is gone once the run is complete
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["lightzero"]
+    assert not state.exists()
+    with pytest.raises(FileNotFoundError, match="saved no state"):
+        sez.run(**args, resume=True)
 
 
 def test_cartpole_v1_runs_the_zoos_cartpole_config_on_tolds_500_step_env(tmp_path: Path) -> None:

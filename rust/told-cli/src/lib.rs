@@ -268,8 +268,10 @@ enum Command {
         /// The run folder.
         #[arg(long)]
         out: PathBuf,
-        /// LightZero's loop keeps no checkpoint to go on from: a run that did not finish starts
-        /// over in --out (a finished one is refused without it).
+        /// Go on with the run in --out from the state it saved at its last evaluation
+        /// (`lightzero/resume.pt`: models, optimiser, replay buffer, collector envs, random
+        /// states); a run that saved none starts over there. Without it, a folder that holds a
+        /// run is refused.
         #[arg(long)]
         resume: bool,
         /// No per-evaluation lines.
@@ -995,16 +997,21 @@ fn sez_args(run: &LightZeroRun) -> anyhow::Result<Vec<String>> {
         a.push("--quiet".into());
     }
     if run.resume {
-        a.push("--overwrite".into());
+        // Resumed from the state saved at the last evaluation; started over without one.
+        a.push(if run.out.join(LIGHTZERO_STATE).exists() { "--resume" } else { "--overwrite" }.into());
     }
     Ok(a)
 }
 
+/// Where a LightZero run keeps the state it resumes from (`lightzero_adapter.sez`'s
+/// `RESUME_STATE` in its `lightzero` folder).
+pub const LIGHTZERO_STATE: &str = "lightzero/resume.pt";
+
 fn lightzero_cmd(run: &LightZeroRun) -> anyhow::Result<()> {
     let py = bench::lightzero_python(None)?;
     let args = sez_args(run)?;
-    if run.resume && run.out.join("run.json").exists() {
-        eprintln!("told lightzero: LightZero keeps no checkpoint to resume from; {} starts over", run.out.display());
+    if run.resume && run.out.join("run.json").exists() && !run.out.join(LIGHTZERO_STATE).exists() {
+        eprintln!("told lightzero: {} saved no state to resume from ({LIGHTZERO_STATE}); it starts over", run.out.display());
     }
     let status = std::process::Command::new(&py).args(&args).status().with_context(|| {
         format!("cannot start {} (set TOLD_LIGHTZERO_PYTHON, or run inside eval \"$(scripts/bootstrap.sh --env --lightzero)\")", py.display())

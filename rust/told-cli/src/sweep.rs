@@ -544,6 +544,9 @@ pub fn state(job: &Job) -> anyhow::Result<State> {
     }
     if head["status"] == "complete" {
         Ok(State::Done)
+    } else if job.lightzero().is_some() {
+        // A LightZero run goes on from the state it saved at its last evaluation.
+        Ok(if job.dir.join(crate::LIGHTZERO_STATE).exists() { State::Resume } else { State::Fresh })
     } else if job.dir.join("checkpoint").join("loop.json").exists() || told_core::checkpoint::find(&job.dir, told_core::checkpoint::Which::Latest).is_some() {
         // Resumed, never restarted: `told train --resume` checks the checkpoint (and refuses
         // a damaged one, or one of another run) and goes on from it.
@@ -978,6 +981,23 @@ set = ["policy.num_simulations=8"]
         other = head.clone();
         other["protocol"]["max_env_step"] = json!(1);
         assert!(job.matches(&other).unwrap_err().contains("steps"));
+        // An interrupted LightZero run resumes from the state it saved at an evaluation, and
+        // starts over without one (told train's checkpoint does not count for it).
+        let dir = std::env::temp_dir().join(format!("told-sweep-lz-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let job = Job { dir: dir.clone(), ..job.clone() };
+        let mut running = head.clone();
+        running["status"] = json!("running");
+        std::fs::create_dir_all(dir.join("checkpoint")).unwrap();
+        std::fs::write(dir.join("checkpoint/loop.json"), "{}").unwrap();
+        std::fs::write(dir.join("run.json"), running.to_string()).unwrap();
+        assert_eq!(state(&job).unwrap(), State::Fresh);
+        std::fs::create_dir_all(dir.join("lightzero")).unwrap();
+        std::fs::write(dir.join(crate::LIGHTZERO_STATE), "state").unwrap();
+        assert_eq!(state(&job).unwrap(), State::Resume);
+        std::fs::write(dir.join("run.json"), head.to_string()).unwrap();
+        assert_eq!(state(&job).unwrap(), State::Done);
+        std::fs::remove_dir_all(&dir).unwrap();
         // a LightZero algo or task that is not wired is refused with the valid ones
         assert!(format!("{:#}", check_algo_and_task("lightzero:alphazero", "CartPole-v1").unwrap_err()).contains("lightzero:gumbel_muzero"));
         assert!(format!("{:#}", check_algo_and_task("lightzero:muzero", "Acrobot-v1").unwrap_err()).contains("CartPole-v1"));

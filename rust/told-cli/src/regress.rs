@@ -33,8 +33,14 @@ pub struct Check {
     pub eval_episodes: Option<usize>,
     #[serde(default)]
     pub set: Vec<String>,
-    /// `final` (the last evaluation) or `best` (the best evaluation) of each seed, averaged over seeds.
+    /// `final` (the last evaluation) or `best` (the best evaluation) of each seed, averaged over
+    /// seeds; or `lowest` (the lowest evaluation at or after env step `from`) of each seed, and
+    /// the lowest over seeds: the check then passes when every seed held the threshold from
+    /// `from` on.
     pub metric: Metric,
+    /// For `lowest`: the first env step whose evaluation counts (required there, refused
+    /// elsewhere).
+    pub from: Option<u64>,
     /// The check passes when the metric is at least this.
     pub threshold: f64,
     /// How the threshold was chosen (measured values, margin).
@@ -51,6 +57,7 @@ fn default_preset() -> String {
 pub enum Metric {
     Final,
     Best,
+    Lowest,
 }
 
 impl Check {
@@ -77,11 +84,40 @@ impl Check {
     }
 }
 
-/// The metric of one run's eval rows.
-pub fn metric_of(rows: &[told_core::results::EvalRow], metric: Metric) -> Option<f64> {
-    match metric {
-        Metric::Final => rows.last().map(|r| r.reward),
-        Metric::Best => rows.iter().map(|r| r.reward).reduce(f64::max),
+impl Check {
+    /// The metric of one run's eval rows (none when no evaluation counts).
+    pub fn metric_of(&self, rows: &[told_core::results::EvalRow]) -> Option<f64> {
+        match self.metric {
+            Metric::Final => rows.last().map(|r| r.reward),
+            Metric::Best => rows.iter().map(|r| r.reward).reduce(f64::max),
+            Metric::Lowest => {
+                let from = self.from.unwrap_or(0);
+                // A run that stopped before `from` holds nothing.
+                if rows.last().is_none_or(|r| r.step < from) {
+                    return None;
+                }
+                rows.iter().filter(|r| r.step >= from).map(|r| r.reward).reduce(f64::min)
+            }
+        }
+    }
+
+    /// The seeds' metrics as one value: their mean, or for `lowest` their minimum.
+    pub fn combine(&self, per_seed: &[Option<f64>]) -> Option<f64> {
+        if per_seed.is_empty() || per_seed.iter().any(Option::is_none) {
+            return None;
+        }
+        let v = per_seed.iter().flatten().copied();
+        Some(if self.metric == Metric::Lowest { v.reduce(f64::min)? } else { v.sum::<f64>() / per_seed.len() as f64 })
+    }
+
+    /// A `from` with any metric but `lowest`, or `lowest` without one, is refused.
+    fn validate(&self) -> anyhow::Result<()> {
+        match (self.metric, self.from) {
+            (Metric::Lowest, None) => bail!("metric \"lowest\" needs `from`: the first env step whose evaluation must hold the threshold"),
+            (Metric::Final | Metric::Best, Some(_)) => bail!("`from` is read by metric \"lowest\" only; remove it, or set metric = \"lowest\""),
+            (Metric::Lowest, Some(f)) if f > self.steps => bail!("`from` ({f}) is after the run's last step ({})", self.steps),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -92,6 +128,8 @@ pub struct Verdict {
     pub value: Option<f64>,
     pub threshold: f64,
     pub metric: Metric,
+    /// The first env step a `lowest` metric reads.
+    pub from: Option<u64>,
     /// Why a seed has no value: (seed, cause), printed under the table.
     pub causes: Vec<(u64, String)>,
 }
@@ -138,10 +176,13 @@ pub fn table(verdicts: &[Verdict]) -> String {
     let mut s = String::from("| check | metric | per seed | mean | threshold | result |\n|---|---|---|---|---|---|\n");
     for v in verdicts {
         let seeds: Vec<String> = v.per_seed.iter().map(|x| f(*x)).collect();
+        let metric = match v.from {
+            Some(from) => format!("{:?} from {from}", v.metric),
+            None => format!("{:?}", v.metric),
+        };
         s += &format!(
-            "| {} | {:?} | {} | {} | {:.1} | {} |\n",
+            "| {} | {metric} | {} | {} | {:.1} | {} |\n",
             v.name,
-            v.metric,
             seeds.join(" / "),
             f(v.value),
             v.threshold,
@@ -180,7 +221,8 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
     };
     // What `told train` would refuse fails here, before any run starts.
     for c in &checks {
-        sweep::check_algo_and_task(&c.algo, &c.task)
+        c.validate()
+            .and_then(|()| sweep::check_algo_and_task(&c.algo, &c.task))
             .and_then(|()| crate::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).map(drop))
             .with_context(|| format!("{}: check '{}'", spec.display(), c.name))?;
     }
@@ -192,10 +234,10 @@ pub fn regress_cmd(spec: &Path, out: Option<PathBuf>, jobs: usize, only: &[Strin
     for c in &checks {
         let jobs = c.jobs(&out);
         let per_seed: Vec<Option<f64>> =
-            jobs.iter().map(|j| told_core::results::read_eval_csv(&j.dir.join("eval.csv")).ok().and_then(|rows| metric_of(&rows, c.metric))).collect();
-        let value = if per_seed.iter().all(Option::is_some) { Some(per_seed.iter().flatten().sum::<f64>() / per_seed.len() as f64) } else { None };
+            jobs.iter().map(|j| told_core::results::read_eval_csv(&j.dir.join("eval.csv")).ok().and_then(|rows| c.metric_of(&rows))).collect();
+        let value = c.combine(&per_seed);
         let causes = jobs.iter().zip(&per_seed).filter(|(_, v)| v.is_none()).map(|(j, _)| (j.seed, failure_cause(j))).collect();
-        verdicts.push(Verdict { name: c.name.clone(), per_seed, value, threshold: c.threshold, metric: c.metric, causes });
+        verdicts.push(Verdict { name: c.name.clone(), per_seed, value, threshold: c.threshold, metric: c.metric, from: c.from, causes });
     }
     println!("\nRegression checks ({}, runs in {}, {:.0} s). {}\n", spec.display(), out.display(), t0.elapsed().as_secs_f64(), file.description.trim());
     print!("{}", table(&verdicts));
@@ -221,19 +263,43 @@ mod tests {
     use super::*;
     use told_core::results::EvalRow;
 
+    fn check(metric: &str, more: &str) -> Check {
+        toml::from_str(&format!("name = \"c\"\nalgo = \"random\"\ntask = \"CartPole-v0\"\nseeds = [0]\nsteps = 4\nmetric = \"{metric}\"\nthreshold = 0\n{more}")).unwrap()
+    }
+
     #[test]
     fn metrics_and_table() {
-        let rows: Vec<EvalRow> = [1.0, 5.0, 3.0].iter().enumerate().map(|(i, &r)| EvalRow::from_returns(i as u64, 0, &[r], 0.0)).collect();
-        assert_eq!(metric_of(&rows, Metric::Final), Some(3.0));
-        assert_eq!(metric_of(&rows, Metric::Best), Some(5.0));
-        assert_eq!(metric_of(&[], Metric::Best), None);
+        let rows: Vec<EvalRow> = [1.0, 5.0, 3.0, 4.0].iter().enumerate().map(|(i, &r)| EvalRow::from_returns(i as u64, 0, &[r], 0.0)).collect();
+        assert_eq!(check("final", "").metric_of(&rows), Some(4.0));
+        assert_eq!(check("best", "").metric_of(&rows), Some(5.0));
+        assert_eq!(check("best", "").metric_of(&[]), None);
+        // The lowest evaluation from step 1 on (the 1.0 at step 0 does not count), and none for
+        // a run that stopped before its `from`.
+        let lowest = check("lowest", "from = 1");
+        assert_eq!(lowest.metric_of(&rows), Some(3.0));
+        assert_eq!(lowest.metric_of(&rows[..1]), None);
+        assert_eq!(check("lowest", "from = 3").metric_of(&rows), Some(4.0));
+        // Seeds combine as their mean, and for `lowest` as their minimum: every seed must hold.
+        assert_eq!(check("final", "").combine(&[Some(2.0), Some(4.0)]), Some(3.0));
+        assert_eq!(lowest.combine(&[Some(196.0), Some(200.0)]), Some(196.0));
+        assert_eq!(lowest.combine(&[Some(196.0), None]), None);
         let v = [
-            Verdict { name: "a".into(), per_seed: vec![Some(2.0), Some(4.0)], value: Some(3.0), threshold: 2.5, metric: Metric::Best, causes: vec![] },
-            Verdict { name: "b".into(), per_seed: vec![None], value: None, threshold: 0.0, metric: Metric::Final, causes: vec![] },
+            Verdict { name: "a".into(), per_seed: vec![Some(2.0), Some(4.0)], value: Some(3.0), threshold: 2.5, metric: Metric::Best, from: None, causes: vec![] },
+            Verdict { name: "b".into(), per_seed: vec![None], value: None, threshold: 0.0, metric: Metric::Final, from: None, causes: vec![] },
+            Verdict { name: "h".into(), per_seed: vec![Some(196.0), Some(200.0)], value: Some(196.0), threshold: 195.0, metric: Metric::Lowest, from: Some(4000), causes: vec![] },
         ];
         let t = table(&v);
         assert!(t.contains("| a | Best | 2.0 / 4.0 | 3.0 | 2.5 | pass |"), "{t}");
         assert!(t.contains("| b | Final | missing | missing | 0.0 | FAIL |"), "{t}");
+        assert!(t.contains("| h | Lowest from 4000 | 196.0 / 200.0 | 196.0 | 195.0 | pass |"), "{t}");
+    }
+
+    #[test]
+    fn from_goes_with_the_lowest_metric_only() {
+        assert!(check("lowest", "from = 2").validate().is_ok());
+        assert!(check("lowest", "").validate().unwrap_err().to_string().contains("needs `from`"));
+        assert!(check("final", "from = 2").validate().unwrap_err().to_string().contains("read by metric \"lowest\" only"));
+        assert!(check("lowest", "from = 5").validate().unwrap_err().to_string().contains("after the run's last step"));
     }
 
     #[test]
@@ -253,7 +319,7 @@ mod tests {
         std::fs::create_dir_all(&jobs[1].dir).unwrap();
         std::fs::write(sweep::log_path(&jobs[1]), "starting\nerror: tdmpc2 needs a continuous (Box) action space\n\n").unwrap();
         let causes: Vec<(u64, String)> = jobs.iter().map(|j| (j.seed, failure_cause(j))).collect();
-        let v = [Verdict { name: "c".into(), per_seed: vec![None; 3], value: None, threshold: 0.0, metric: Metric::Final, causes }];
+        let v = [Verdict { name: "c".into(), per_seed: vec![None; 3], value: None, threshold: 0.0, metric: Metric::Final, from: None, causes }];
         let t = table(&v);
         assert!(t.contains("| c | Final | missing / missing / missing | missing | 0.0 | FAIL |"), "{t}");
         assert!(t.contains("c seed 0 missing: failed: the value loss is NaN at env step 7"), "{t}");
@@ -270,6 +336,7 @@ mod tests {
         assert!(names.contains(&("told-zero", "CartPole-v1")) && names.contains(&("tdmpc2", "Pendulum-v1")), "{names:?}");
         for c in &file.check {
             assert!(!c.why.is_empty(), "{}: say how the threshold was chosen", c.name);
+            c.validate().unwrap();
             sweep::check_algo_and_task(&c.algo, &c.task).unwrap();
             crate::run_config(&c.preset, c.eval_every, c.eval_episodes, &c.set, c.steps).unwrap();
             for j in c.jobs(Path::new("/tmp")) {

@@ -255,16 +255,29 @@ fn read_json(path: &Path) -> Result<Value, ResultsError> {
     serde_json::from_str(&text).map_err(|e| ResultsError::Format { path: path.to_path_buf(), msg: e.to_string() })
 }
 
-/// Keeps the rows of an `eval.csv` at env steps up to `step` (a resume recomputes the rest), and
-/// drops a last line the machine did not finish writing; a missing file is left missing.
-pub fn keep_eval_rows_until(path: &Path, step: u64) -> Result<(), ResultsError> {
+/// Trims a run folder back to env step `step` for a resume: the rows of `eval.csv` and the lines
+/// of `train.jsonl` and `probe.jsonl` written after it (the resume computes them again), and a
+/// last line the machine did not finish writing. Missing files stay missing.
+pub fn truncate_run_after(dir: &Path, step: u64) -> Result<(), ResultsError> {
+    keep_eval_rows_until(&dir.join("eval.csv"), step)?;
+    for name in ["train.jsonl", crate::train::PROBE_FILE] {
+        keep_jsonl_until(&dir.join(name), step)?;
+    }
+    Ok(())
+}
+
+/// `text` up to its last newline: a last line without one was cut short by a crash.
+fn complete_lines(text: &str) -> &str {
+    if text.ends_with('\n') { text } else { text.rsplit_once('\n').map_or("", |(a, _)| a) }
+}
+
+/// Keeps the rows of an `eval.csv` at env steps up to `step`, the header, and no line cut short.
+fn keep_eval_rows_until(path: &Path, step: u64) -> Result<(), ResultsError> {
     if !path.exists() {
         return Ok(());
     }
     let text = fs::read_to_string(path).map_err(io_err(path))?;
-    // A last line without its newline was cut short by a crash: not a row.
-    let whole = if text.ends_with('\n') { text.as_str() } else { text.rsplit_once('\n').map_or("", |(a, _)| a) };
-    let mut lines = whole.lines();
+    let mut lines = complete_lines(&text).lines();
     let mut out = format!("{}\n", lines.next().unwrap_or_default());
     for line in lines.filter(|l| !l.trim().is_empty()) {
         let at: Option<u64> = line.split(',').next().and_then(|s| s.parse().ok());
@@ -276,13 +289,11 @@ pub fn keep_eval_rows_until(path: &Path, step: u64) -> Result<(), ResultsError> 
     write_atomic(path, out.as_bytes())
 }
 
-/// Keeps the lines of a JSON-lines file (`train.jsonl`, `probe.jsonl`) whose `step` is at most
-/// `step`, and those without one; drops a last line the machine did not finish writing. A
-/// missing file is left missing.
-pub fn keep_jsonl_until(path: &Path, step: u64) -> Result<(), ResultsError> {
+/// Keeps the lines of a JSON-lines file whose `step` is at most `step`, and those without one,
+/// and no line cut short.
+fn keep_jsonl_until(path: &Path, step: u64) -> Result<(), ResultsError> {
     let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
-    let whole = if text.ends_with('\n') { text.as_str() } else { text.rsplit_once('\n').map_or("", |(a, _)| a) };
-    let kept: String = whole
+    let kept: String = complete_lines(&text)
         .lines()
         .filter(|l| serde_json::from_str::<Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))
         .map(|l| format!("{l}\n"))
@@ -452,6 +463,27 @@ mod tests {
         let d = std::env::temp_dir().join(format!("told-results-{name}-{}", std::process::id()));
         let _ = fs::remove_dir_all(&d);
         d
+    }
+
+    #[test]
+    fn truncate_run_after_keeps_rows_up_to_the_step_and_no_line_cut_short() {
+        let dir = tmpdir("trunc");
+        fs::create_dir_all(&dir).unwrap();
+        let header = EVAL_COLUMNS.join(",");
+        fs::write(dir.join("eval.csv"), format!("{header}\n0,1,7\n500,2,7\n1000,3,7\n600,4")).unwrap();
+        fs::write(dir.join("train.jsonl"), "{\"step\":100}\n{\"note\":\"no step\"}\n{\"step\":600}\n{\"step\":1200}\n{\"step\":13").unwrap();
+        fs::write(dir.join("probe.jsonl"), "{\"step\":500}\n{\"step\":1000}\n").unwrap();
+        truncate_run_after(&dir, 600).unwrap();
+        assert_eq!(fs::read_to_string(dir.join("eval.csv")).unwrap(), format!("{header}\n0,1,7\n500,2,7\n"));
+        assert_eq!(fs::read_to_string(dir.join("train.jsonl")).unwrap(), "{\"step\":100}\n{\"note\":\"no step\"}\n{\"step\":600}\n");
+        assert_eq!(fs::read_to_string(dir.join("probe.jsonl")).unwrap(), "{\"step\":500}\n");
+        // A folder without the row files is left as it is.
+        let empty = tmpdir("trunc-empty");
+        fs::create_dir_all(&empty).unwrap();
+        truncate_run_after(&empty, 600).unwrap();
+        assert_eq!(fs::read_dir(&empty).unwrap().count(), 0);
+        let _ = fs::remove_dir_all(&dir);
+        let _ = fs::remove_dir_all(&empty);
     }
 
     #[test]

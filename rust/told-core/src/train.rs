@@ -115,22 +115,14 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     out
 }
 
-/// Drops rows written after the checkpoint (they are recomputed identically on resume).
-fn truncate_after(run_dir: &Path, step: u64) -> crate::Result<()> {
-    crate::results::keep_eval_rows_until(&run_dir.join("eval.csv"), step)?;
-    for name in ["train.jsonl", PROBE_FILE] {
-        crate::results::keep_jsonl_until(&run_dir.join(name), step)?;
-    }
-    Ok(())
-}
-
 /// Prepares a resume: loads the checkpoint `which` (checked, and checked to belong to the run
 /// `identity` but for the keys in `skip`), trims the rows written after it and drops a stale
 /// final state. Call before reopening the run folder with [`RunWriter::create`] (resume =
 /// true).
 pub fn prepare_resume(agent: &mut dyn Agent, run_dir: &Path, which: Which, identity: &Value, skip: &[&str]) -> crate::Result<LoopState> {
     let state = checkpoint::load(agent, run_dir, which, identity, skip)?;
-    truncate_after(run_dir, state.step)?;
+    // The rows written after the checkpoint are computed again, identically.
+    crate::results::truncate_run_after(run_dir, state.step)?;
     let _ = std::fs::remove_dir_all(checkpoint::final_dir(run_dir));
     Ok(state)
 }

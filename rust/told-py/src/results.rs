@@ -139,8 +139,7 @@ impl RunWriter {
             if !dir.join("run.json").exists() {
                 return Err(PyFileNotFoundError::new_err(format!("{} holds no run to resume (no run.json)", dir.display())));
             }
-            results::keep_eval_rows_until(&dir.join("eval.csv"), step).map_err(to_py)?;
-            results::keep_jsonl_until(&dir.join("train.jsonl"), step).map_err(to_py)?;
+            results::truncate_run_after(&dir, step).map_err(to_py)?;
             let writer = results::RunWriter::create(&dir, header, true).map_err(to_py)?;
             return Ok(RunWriter { writer: Some(writer), lock: Some(lock), dir, seed, start: Instant::now() });
         }

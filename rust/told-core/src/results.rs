@@ -255,12 +255,15 @@ fn read_json(path: &Path) -> Result<Value, ResultsError> {
     serde_json::from_str(&text).map_err(|e| ResultsError::Format { path: path.to_path_buf(), msg: e.to_string() })
 }
 
+/// The run folder's probe records (`told train --probe`), one line per evaluation.
+pub const PROBE_FILE: &str = "probe.jsonl";
+
 /// Trims a run folder back to env step `step` for a resume: the rows of `eval.csv` and the lines
 /// of `train.jsonl` and `probe.jsonl` written after it (the resume computes them again), and a
 /// last line the machine did not finish writing. Missing files stay missing.
 pub fn truncate_run_after(dir: &Path, step: u64) -> Result<(), ResultsError> {
     keep_eval_rows_until(&dir.join("eval.csv"), step)?;
-    for name in ["train.jsonl", crate::train::PROBE_FILE] {
+    for name in ["train.jsonl", PROBE_FILE] {
         keep_jsonl_until(&dir.join(name), step)?;
     }
     Ok(())
@@ -292,7 +295,10 @@ fn keep_eval_rows_until(path: &Path, step: u64) -> Result<(), ResultsError> {
 /// Keeps the lines of a JSON-lines file whose `step` is at most `step`, and those without one,
 /// and no line cut short.
 fn keep_jsonl_until(path: &Path, step: u64) -> Result<(), ResultsError> {
-    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
     let kept: String = complete_lines(&text)
         .lines()
         .filter(|l| serde_json::from_str::<Value>(l).ok().and_then(|v| v["step"].as_u64()).is_none_or(|s| s <= step))

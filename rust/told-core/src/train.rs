@@ -102,8 +102,7 @@ pub struct PhaseTimes {
     pub total: f64,
 }
 
-/// The run folder's probe records (`told train --probe`), one line per evaluation.
-pub const PROBE_FILE: &str = "probe.jsonl";
+use crate::results::PROBE_FILE;
 /// The probe's tail: the last steps of each episode, averaged apart.
 pub const PROBE_TAIL: usize = 20;
 

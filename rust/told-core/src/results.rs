@@ -488,6 +488,9 @@ mod tests {
         fs::create_dir_all(&empty).unwrap();
         truncate_run_after(&empty, 600).unwrap();
         assert_eq!(fs::read_dir(&empty).unwrap().count(), 0);
+        // One that is there but cannot be read fails the resume rather than being skipped.
+        fs::create_dir_all(empty.join("train.jsonl")).unwrap();
+        assert!(truncate_run_after(&empty, 600).is_err());
         let _ = fs::remove_dir_all(&dir);
         let _ = fs::remove_dir_all(&empty);
     }

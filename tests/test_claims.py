@@ -20,13 +20,18 @@ from told_harness import stats as hstats
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def write_run(d: Path, seed: int, steps, returns, status: str = "complete", seed_steps=None, revision: str = "abc1234" + "0" * 33, episodes=None) -> None:
-    """A run folder: run.json, eval.csv and (with `episodes`: [(step, return)]) train.jsonl."""
+def write_run(d: Path, seed: int, steps, returns, status: str = "complete", seed_steps=None, revision: str = "abc1234" + "0" * 33, episodes=None, walls=None, made=None) -> None:
+    """A run folder: run.json, eval.csv and (with `episodes`: [(step, return)]) train.jsonl;
+    `walls`: eval.csv's `wall_s` per row (default the row's index), `made`: run.json's
+    (start_time, end_time)."""
     d.mkdir(parents=True, exist_ok=True)
     head = {"seed": seed, "status": status, "git_revision": revision, "config": {"seed": seed, "agent": {"seed_steps": seed_steps}}}
+    if made:
+        head["start_time"], head["end_time"] = made
     (d / "run.json").write_text(json.dumps(head))
     rows = ["step,reward,seed,reward_std,reward_min,reward_max,episodes,wall_s"]
-    rows += [f"{s},{r},{seed},0,{r},{r},5,{i}" for i, (s, r) in enumerate(zip(steps, returns))]
+    walls = walls if walls is not None else list(range(len(steps)))
+    rows += [f"{s},{r},{seed},0,{r},{r},5,{w}" for s, r, w in zip(steps, returns, walls)]
     (d / "eval.csv").write_text("\n".join(rows) + "\n")
     if episodes is not None:
         lines = []
@@ -256,6 +261,26 @@ def test_the_report_lists_the_builds_and_flags_a_figure_from_several(tmp_path):
     report = claims.write_report([one, two], {one.slug: tmp_path / "a.png"} | {two.slug: tmp_path / "b.png"}, tmp_path / "README.md", "full", root=tmp_path)
     assert "Builds: 3549b98 (3 runs)." in report
     assert "Builds: **from 2 builds**: 3549b98 (1 run), f4cd167-dirty (1 run)." in report
+
+
+def test_the_report_gives_each_figures_wall_time_and_counts_a_shared_run_once(tmp_path):
+    made = ("2026-01-01T00:00:00Z", "2026-01-01T01:00:00Z")
+    one = make_spec(tmp_path, {"v": {
+        0: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [1, 5, 9, 10], "made": made},
+        1: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [1, 5, 9, 20], "made": ("2026-01-01T00:30:00Z", "2026-01-01T02:15:00Z")},
+        2: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [1, 2, 3, 7200], "made": made},
+    }}, name="one")
+    # The second spec draws the first one's runs beside its own (a folder two specs share).
+    two = make_spec(tmp_path, {"w": {0: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [0, 1, 2, 40], "revision": "f4cd167" + "2" * 33, "made": made}}},
+                    seeds=[0], name="two", extra_toml='[plot]\n[[plot.runs]]\nlabel = "first"\ndir = "one/v"\n')
+    report = claims.write_report([one, two], {one.slug: tmp_path / "a.png"} | {two.slug: tmp_path / "b.png"}, tmp_path / "README.md", "full", root=tmp_path)
+    assert "Wall time: 3 runs, 2.0 h of run time (10-7,200 s a run," in report, "the sum of each run's last wall_s"
+    assert "made from 2026-01-01 00:00 to 2026-01-01 02:15 UTC" in report, "first start to last end"
+    assert "Wall time: 1 run, 40 s of run time (40 s a run," in report, "a figure's line counts its own runs only"
+    table = report[report.index("## Wall time"):]
+    assert "| one | abc1234 | 3 | 2.0 h | 10-7,200 s | 2026-01-01 00:00 | 2026-01-01 02:15 |" in table
+    assert "| two | f4cd167 | 1 | 40 s | 40 s |" in table and "| two | abc1234 |" not in table, "the shared runs are counted under the first spec only"
+    assert "| **all specs** | abc1234 | 3 | 2.0 h |" in table and "| **all specs** | f4cd167 | 1 | 40 s |" in table
 
 
 def test_the_verification_file_is_read_and_shown(tmp_path):

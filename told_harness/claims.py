@@ -5,7 +5,8 @@ A claim (`[[claims]]` of `benchmarks/<figure>.toml`) names a test: `reaches`, `h
 `faster_than_reference` or `untested` (benchmarks/README.md says what each checks);
 `check_claim` says whether the runs show it, what they show and which seeds it used.
 `write_report` writes the table of every claim, then each figure with its variants' final IQMs,
-its final window, the runs left out, the builds its runs came from and their verification.
+its final window, the runs left out, the builds its runs came from, their wall time and their
+verification, and at the end the wall time of every run the report reads (`wall_table`).
 
 Every comparison of final returns across variants is at equal env steps: the final window is
 chosen among the evaluation steps all compared runs have (`runs.common_window`), never at step 0
@@ -15,13 +16,14 @@ or within a run's random seed steps, or from the spec's `[plot] final_from`.
 from __future__ import annotations
 
 import subprocess
+from datetime import datetime
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .runs import Spec, Variant, Verification, common_window, extra_runs, read_eval, read_reference, read_train, read_verification, short_rev, verify_path
+from .runs import Spec, Variant, Verification, common_window, extra_runs, read_eval, read_header, read_reference, read_train, read_verification, short_rev, verify_path
 from .stats import FINAL_EVALS, HOLD, Window, first_held, first_reach, iqm_diff_ci, iqm_with_ci
 
 #: A claim's variant name that names a `[[plot.runs]]` (other harnesses' runs) by its label.
@@ -414,6 +416,100 @@ def builds_line(variants: list[Variant], extras: list[Variant]) -> str:
     return line
 
 
+@dataclass
+class RunTime:
+    """One run's wall time: its eval.csv's last `wall_s` (the seconds its processes ran, summed
+    over resumes: a resumed run's clock goes on from its last kept evaluation), and the UTC start
+    and end its run.json records."""
+
+    dir: Path
+    wall_s: float | None
+    start: datetime | None
+    end: datetime | None
+    revision: str
+
+
+def _utc(text) -> datetime | None:
+    try:
+        return datetime.fromisoformat(str(text).replace("Z", "+00:00")) if text else None
+    except ValueError:
+        return None
+
+
+def run_time(run_dir: Path) -> RunTime:
+    header = read_header(run_dir)
+    try:
+        rows = read_eval(Path(run_dir) / "eval.csv")
+    except (OSError, ValueError):
+        rows = []
+    wall = rows[-1].get("wall_s") if rows else None
+    return RunTime(Path(run_dir), wall, _utc(header.get("start_time")), _utc(header.get("end_time")), short_rev(header.get("git_revision")))
+
+
+def _dur(s: float) -> str:
+    """Seconds as the report writes them: "850 s", "3.4 h"."""
+    return f"{s:,.0f} s" if s < 3600 else f"{s / 3600:.1f} h"
+
+
+def _wall_cells(times: list[RunTime]) -> tuple[str, str, str, str]:
+    """(run time summed, a run's range, first start, last end) of some runs."""
+    walls = [t.wall_s for t in times if t.wall_s is not None]
+    starts = [t.start for t in times if t.start]
+    ends = [t.end for t in times if t.end]
+    missing = len(times) - len(walls)
+    total = _dur(sum(walls)) + (f" ({missing} without a wall clock)" if missing else "") if walls else "—"
+    each = (f"{min(walls):,.0f}-{max(walls):,.0f} s" if len(walls) > 1 else f"{walls[0]:,.0f} s") if walls else "—"
+    fmt = lambda t: t.strftime("%Y-%m-%d %H:%M")  # noqa: E731
+    return total, each, fmt(min(starts)) if starts else "—", fmt(max(ends)) if ends else "—"
+
+
+def wall_line(variants: list[Variant]) -> str:
+    """ "Wall time: 10 runs, 1.7 h of run time (258-889 s a run, ...), made from ... to ... UTC"
+    for a figure's own runs ("" when it has none)."""
+    times = [run_time(d) for v in variants for d in v.run_dirs]
+    if not times:
+        return ""
+    total, each, first, last = _wall_cells(times)
+    return (f"Wall time: {len(times)} run{'s' * (len(times) != 1)}, {total} of run time ({each} a run, one thread each; "
+            f"each run's last `wall_s`), made from {first} to {last} UTC (first start to last end, "
+            "interruptions and other runs on the machine included).")
+
+
+def wall_table(specs: list[Spec], root: Path = Path(".")) -> str:
+    """The wall time of every run the report reads, per spec (a run folder two specs share is
+    counted under the first) and build, and over all specs per build: what the figures cost."""
+    seen: set[Path] = set()
+    rows: list[tuple[str, str, list[RunTime]]] = []
+    everything: list[RunTime] = []
+
+    def by_build(times: list[RunTime]) -> list[tuple[str, list[RunTime]]]:
+        groups: dict[str, list[RunTime]] = {}
+        for t in times:
+            groups.setdefault(t.revision, []).append(t)
+        return sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+
+    for s in specs:
+        dirs = [Path(d) for v in list(s.variants) + extra_runs(s, root) for d in v.run_dirs]
+        times = []
+        for d in dirs:
+            if d.resolve() not in seen:
+                seen.add(d.resolve())
+                times.append(run_time(d))
+        rows += [(s.name, rev, ts) for rev, ts in by_build(times)]
+        everything += times
+    if not rows:
+        return ""
+    text = ("\n## Wall time\n\nEvery run this report reads, once (a run folder two specs share is counted under the first), "
+            "by spec and build: the seconds its processes ran (its eval.csv's last `wall_s`, one thread a run, summed over "
+            "resumes), and when it was made (run.json's first start and last end, UTC). Runs made side by side share "
+            "the machine, so their summed run time exceeds the time the machine took.\n\n"
+            "| spec | build | runs | run time | a run | first start | last end |\n|---|---|---|---|---|---|---|\n")
+    for name, rev, ts in rows + [("**all specs**", rev, ts) for rev, ts in by_build(everything)]:
+        total, each, first, last = _wall_cells(ts)
+        text += f"| {name} | {rev} | {len(ts)} | {total} | {each} | {first} | {last} |\n"
+    return text
+
+
 def left_out_line(left_out: list[tuple[str, str, str]]) -> str:
     """ "2 incomplete runs and 1 seed outside the spec left out" (empty when none was)."""
     inc = [w for _, k, w in left_out if k == "incomplete"]
@@ -490,6 +586,8 @@ def figure_section(s: Spec, root: Path, profile: str, figure: str, current: str 
         text += f"Left out: {len(s.excluded)} run folders that hold a run other than this spec's (`told sweep {s.path.as_posix()} --status`):\n\n"
         text += "".join(f"- {why}\n" for _, why in s.excluded) + "\n"
     text += builds_line(s.variants, extras) + "\n\n"
+    if wall := wall_line(s.variants):
+        text += wall + "\n\n"
     try:
         ver = read_verification(verify_path(s, root))
         text += f"Verification (`told sweep --verify`): {verification_line(ver, current)}.\n\n"
@@ -524,6 +622,7 @@ def write_report(specs: list[Spec], figures: dict[str, Path], out: Path, profile
     current = _current_revision(root)
     for s in specs:
         text += figure_section(s, root, profile, rel(figures[s.slug]), current)
+    text += wall_table(specs, root)
     text += extra
     out.write_text(text)
     return text

@@ -5,9 +5,12 @@ end to end on tiny random-policy runs."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -81,6 +84,43 @@ def test_sweep_on_a_local_ray_instance(tmp_path):
     for seed in range(3):
         head = json.loads((tmp_path / f"runs/default/seed_{seed}/run.json").read_text())
         assert head["status"] == "complete" and head["config"]["seed"] == seed
+
+
+LONG = """
+name = "long"
+[run]
+algos = ["random"]
+tasks = ["Pendulum-v1"]
+seeds = [0]
+steps = 1_000_000_000
+eval_every = 100_000_000
+eval_episodes = 1
+out = "runs"
+"""
+
+
+def test_a_ray_sweep_stopped_by_a_signal_to_its_group_leaves_its_runs_checkpointed_to_resume(tmp_path):
+    # A run far too long to end by itself; the signal goes to the sweep's whole process group,
+    # as Ctrl-C or `kill -- -PGID` sends it.
+    (tmp_path / "s.toml").write_text(LONG)
+    sweep = subprocess.Popen([TOLD, "sweep", "s.toml", "--ray", "local"], cwd=tmp_path, start_new_session=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    episodes = tmp_path / "runs/default/seed_0/train.jsonl"
+    t0 = time.time()
+    while not (episodes.exists() and episodes.read_text().count("episode_return") >= 3):
+        assert sweep.poll() is None and time.time() - t0 < 180, "the run never started"
+        time.sleep(0.5)
+    os.killpg(sweep.pid, signal.SIGTERM)
+    try:
+        _, err = sweep.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(sweep.pid, signal.SIGKILL)
+        raise AssertionError("the sweep did not stop within 180 s of SIGTERM") from None
+    assert sweep.returncode not in (0, -signal.SIGTERM), err
+    assert "stopped: 1 of 1 runs not finished" in err and "resumes them" in err, err
+    head = json.loads((tmp_path / "runs/default/seed_0/run.json").read_text())
+    assert head["status"] == "interrupted", "the run stopped as told train stops on SIGTERM: checkpointed"
+    assert status(tmp_path)["default/seed_0"]["state"] == "resume"
 
 
 NAMED = """

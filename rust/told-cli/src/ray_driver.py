@@ -8,9 +8,18 @@ same `pip install` on each). On GPUs (`cuda`, or `auto` when the cluster has any
 asks for `gpu_share` of a GPU (fractional: 1/runs_per_gpu, so Ray packs several runs on one) and
 runs with `--device cuda`: Ray sets CUDA_VISIBLE_DEVICES to the GPU it gave the task. Exits 1
 when any run failed, 2 when `cuda` was asked of a cluster without GPUs.
+
+`told sweep` starts the driver in a process group of its own (so that a signal to the sweep's
+group does not reach a local Ray instance's processes before the runs have stopped) and
+forwards SIGINT and SIGTERM to it. Stopped so, the driver cancels the queued tasks and asks each
+started run to stop as `told train` stops on SIGTERM: it finishes the episode in progress and
+checkpoints, so a later `told sweep` resumes it where it was. The driver waits for that, shuts
+Ray down and exits 130; a second signal shuts Ray down at once (the runs then resume from their
+last periodic checkpoints).
 """
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -29,8 +38,21 @@ def run(job, cwd):
     t0 = time.time()
     node = ray.get_runtime_context().get_node_id()
     with open(job["log"], "ab") as log:
-        rc = subprocess.run(job["argv"], cwd=cwd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT).returncode
+        p = subprocess.Popen(job["argv"], cwd=cwd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            # Short waits: ray.cancel's KeyboardInterrupt is raised between Python bytecodes,
+            # never inside one blocking wait for the child.
+            while (rc := p.poll()) is None:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            # ray.cancel of a started task (the driver was stopped): the run checkpoints and stops.
+            p.send_signal(signal.SIGTERM)
+            rc = p.wait()
     return job["label"], rc, time.time() - t0, node
+
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
 
 
 resources = ray.cluster_resources()
@@ -51,11 +73,28 @@ for job in req["jobs"]:
         pending.append(run.remote(job, req["cwd"]))
 failed = 0
 n = 0
-while pending:
-    ready, pending = ray.wait(pending, num_returns=1)
-    label, rc, secs, node = ray.get(ready[0])
-    n += 1
-    failed += rc != 0
-    print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({secs:.0f} s, on Ray node {node[:12]})", file=sys.stderr, flush=True)
+signal.signal(signal.SIGTERM, _stop)
+try:
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        label, rc, secs, node = ray.get(ready[0])
+        n += 1
+        failed += rc != 0
+        print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({secs:.0f} s, on Ray node {node[:12]})", file=sys.stderr, flush=True)
+except KeyboardInterrupt:
+    print("==> Ray: stopping: the started runs finish their episode and checkpoint (a later told sweep resumes them; "
+          "interrupt again to stop at once)", file=sys.stderr, flush=True)
+    try:
+        for ref in pending:
+            ray.cancel(ref)
+        for ref in pending:
+            try:
+                ray.get(ref)
+            except (ray.exceptions.TaskCancelledError, ray.exceptions.RayTaskError):
+                pass
+    except KeyboardInterrupt:
+        print("==> Ray: stopped at once (the runs resume from their last checkpoints)", file=sys.stderr, flush=True)
+    ray.shutdown()
+    sys.exit(130)
 ray.shutdown()
 sys.exit(1 if failed else 0)

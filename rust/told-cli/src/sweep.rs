@@ -810,6 +810,29 @@ pub fn ray_request(told: &Path, todo: &[(Job, bool)], address: &str, device: &st
     json!({"address": address, "cwd": cwd, "device": device, "jobs": jobs})
 }
 
+/// SIGINT and SIGTERM the sweep received while the Ray driver ran.
+static SIGNALS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Counts SIGINT and SIGTERM in [`SIGNALS`] instead of ending the sweep (its Ray driver is told).
+#[allow(unsafe_code)]
+fn install_forwarding_handler() {
+    extern "C" fn on_signal(_: libc::c_int) {
+        SIGNALS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+    }
+    let handler = on_signal as extern "C" fn(libc::c_int);
+    // SAFETY: the handler only touches an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, handler as libc::sighandler_t);
+    }
+}
+
+#[allow(unsafe_code)]
+fn forward_sigterm(child: &Child) {
+    // SAFETY: kill(2) on the pid of a child not yet reaped (try_wait has not returned it).
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+}
+
 fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun: Option<&Target>) -> anyhow::Result<Vec<Outcome>> {
     let cwd = std::env::current_dir()?;
     let request = ray_request(told, todo, address, device, &cwd, rerun);
@@ -817,13 +840,35 @@ fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun
     std::fs::write(&req_path, serde_json::to_vec(&request)?)?;
     let py = told_envs::pyscript::project_python();
     let t0 = Instant::now();
-    let status = Command::new(&py)
+    // A process group of its own: a signal to the sweep's group (Ctrl-C, `kill -- -PGID`) would
+    // otherwise reach a local Ray instance's processes too and end the runs before they checkpoint.
+    // The sweep forwards SIGINT and SIGTERM to the driver instead, which stops the runs as
+    // `told train` stops on SIGTERM (ray_driver.py).
+    use std::os::unix::process::CommandExt;
+    let mut child = Command::new(&py)
         .arg("-c")
         .arg(RAY_DRIVER)
         .arg(&req_path)
-        .status()
+        .process_group(0)
+        .spawn()
         .with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()))?;
+    install_forwarding_handler();
+    let mut forwarded = 0;
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        while forwarded < SIGNALS.load(std::sync::atomic::Ordering::SeqCst) {
+            forward_sigterm(&child);
+            forwarded += 1;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
     let _ = std::fs::remove_file(&req_path);
+    if forwarded > 0 {
+        let left = todo.iter().filter(|(j, _)| !finished(j)).count();
+        bail!("stopped: {left} of {} runs not finished; the started ones checkpointed where they were, and the same told sweep command resumes them", todo.len());
+    }
     if !status.success() && todo.iter().all(|(j, _)| !finished(j)) {
         bail!("the Ray driver failed ({status}) before any run finished; see its message above");
     }

@@ -26,11 +26,21 @@ import time
 
 import ray
 
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
+
+
+# SIGTERM as SIGINT (KeyboardInterrupt) from the start, so that even a signal during ray.init
+# ends in ray.shutdown (ray.init's exit handler) rather than in orphaned Ray processes; and again
+# after ray.init, which installs a SIGTERM handler of its own that ends the driver at once.
+signal.signal(signal.SIGTERM, _stop)
 req = json.load(open(sys.argv[1]))
 if req["address"] == "local":
     ray.init(include_dashboard=False, log_to_driver=False)
 else:
     ray.init(address=req["address"], log_to_driver=False)
+signal.signal(signal.SIGTERM, _stop)
 
 
 @ray.remote(num_cpus=1)
@@ -51,10 +61,6 @@ def run(job, cwd):
     return job["label"], rc, time.time() - t0, node
 
 
-def _stop(signum, frame):
-    raise KeyboardInterrupt
-
-
 resources = ray.cluster_resources()
 device = req.get("device", "cpu")
 on_gpu = device == "cuda" or (device == "auto" and resources.get("GPU", 0) > 0)
@@ -73,7 +79,6 @@ for job in req["jobs"]:
         pending.append(run.remote(job, req["cwd"]))
 failed = 0
 n = 0
-signal.signal(signal.SIGTERM, _stop)
 try:
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)

@@ -827,6 +827,16 @@ fn install_forwarding_handler() {
     }
 }
 
+/// SIGINT and SIGTERM end the sweep again, once its Ray driver has exited.
+#[allow(unsafe_code)]
+fn restore_default_signals() {
+    // SAFETY: resetting a signal's disposition to its default.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_DFL);
+        libc::signal(libc::SIGTERM, libc::SIG_DFL);
+    }
+}
+
 #[allow(unsafe_code)]
 fn forward_sigterm(child: &Child) {
     // SAFETY: kill(2) on the pid of a child not yet reaped (try_wait has not returned it).
@@ -864,6 +874,7 @@ fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun
         }
         std::thread::sleep(Duration::from_millis(100));
     };
+    restore_default_signals();
     let _ = std::fs::remove_file(&req_path);
     if forwarded > 0 {
         let left = todo.iter().filter(|(j, _)| !finished(j)).count();

@@ -854,15 +854,17 @@ fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun
     // otherwise reach a local Ray instance's processes too and end the runs before they checkpoint.
     // The sweep forwards SIGINT and SIGTERM to the driver instead, which stops the runs as
     // `told train` stops on SIGTERM (ray_driver.py).
+    // (Counted from before the driver starts, so that no signal in between ends the sweep alone.)
     use std::os::unix::process::CommandExt;
-    let mut child = Command::new(&py)
-        .arg("-c")
-        .arg(RAY_DRIVER)
-        .arg(&req_path)
-        .process_group(0)
-        .spawn()
-        .with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()))?;
     install_forwarding_handler();
+    let spawned = Command::new(&py).arg("-c").arg(RAY_DRIVER).arg(&req_path).process_group(0).spawn();
+    let mut child = match spawned {
+        Ok(child) => child,
+        Err(e) => {
+            restore_default_signals();
+            return Err(e).with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()));
+        }
+    };
     let mut forwarded = 0;
     let status = loop {
         if let Some(status) = child.try_wait()? {

@@ -270,17 +270,23 @@ def test_the_report_gives_each_figures_wall_time_and_counts_a_shared_run_once(tm
         1: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [1, 5, 9, 20], "made": ("2026-01-01T00:30:00Z", "2026-01-01T02:15:00Z")},
         2: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [1, 2, 3, 7200], "made": made},
     }}, name="one")
-    # The second spec draws the first one's runs beside its own (a folder two specs share).
-    two = make_spec(tmp_path, {"w": {0: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [0, 1, 2, 40], "revision": "f4cd167" + "2" * 33, "made": made}}},
-                    seeds=[0], name="two", extra_toml='[plot]\n[[plot.runs]]\nlabel = "first"\ndir = "one/v"\n')
-    report = claims.write_report([one, two], {one.slug: tmp_path / "a.png"} | {two.slug: tmp_path / "b.png"}, tmp_path / "README.md", "full", root=tmp_path)
-    assert "Wall time: 3 runs, 2.0 h of run time (10-7,200 s a run," in report, "the sum of each run's last wall_s"
+    # The second spec draws the first one's runs beside its own (a folder two specs share); one
+    # of its own runs has no wall clock.
+    rev = "f4cd167" + "2" * 33
+    two = make_spec(tmp_path, {"w": {
+        0: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [0, 1, 2, 40], "revision": rev, "made": made},
+        1: {"steps": STEPS, "returns": [0, 1, 1, 1], "walls": [""] * 4, "revision": rev, "made": made},
+    }}, seeds=[0, 1], name="two", extra_toml='[plot]\n[[plot.runs]]\nlabel = "first"\ndir = "one/v"\n')
+    # The spec that draws the shared runs comes first: they are still counted under their own.
+    report = claims.write_report([two, one], {one.slug: tmp_path / "a.png"} | {two.slug: tmp_path / "b.png"}, tmp_path / "README.md", "full", root=tmp_path)
+    assert "Wall time: 3 runs, 2.0 h of run time (10-7,200 s a run;" in report, "the sum of each run's last wall_s"
     assert "made from 2026-01-01 00:00 to 2026-01-01 02:15 UTC" in report, "first start to last end"
-    assert "Wall time: 1 run, 40 s of run time (40 s a run," in report, "a figure's line counts its own runs only"
+    assert "Wall time: 2 runs, 40 s (1 run without a wall clock) of run time (40 s a run;" in report, "a figure's line counts its own runs only"
     table = report[report.index("## Wall time"):]
     assert "| one | abc1234 | 3 | 2.0 h | 10-7,200 s | 2026-01-01 00:00 | 2026-01-01 02:15 |" in table
-    assert "| two | f4cd167 | 1 | 40 s | 40 s |" in table and "| two | abc1234 |" not in table, "the shared runs are counted under the first spec only"
-    assert "| **all specs** | abc1234 | 3 | 2.0 h |" in table and "| **all specs** | f4cd167 | 1 | 40 s |" in table
+    assert "| two | f4cd167 | 2 | 40 s (1 run without a wall clock) | 40 s |" in table
+    assert "| two | abc1234 |" not in table, "the shared runs are counted under their own spec only"
+    assert "| **all specs** | abc1234 | 3 | 2.0 h |" in table and "| **all specs** | f4cd167 | 2 | 40 s (1 run without a wall clock) |" in table
 
 
 def test_the_verification_file_is_read_and_shown(tmp_path):

@@ -91,7 +91,7 @@ name = "long"
 [run]
 algos = ["random"]
 tasks = ["Pendulum-v1"]
-seeds = [0]
+seeds = [0, 1, 2]
 steps = 1_000_000_000
 eval_every = 100_000_000
 eval_episodes = 1
@@ -99,28 +99,62 @@ out = "runs"
 """
 
 
-def test_a_ray_sweep_stopped_by_a_signal_to_its_group_leaves_its_runs_checkpointed_to_resume(tmp_path):
-    # A run far too long to end by itself; the signal goes to the sweep's whole process group,
-    # as Ctrl-C or `kill -- -PGID` sends it.
+def start_long_ray_sweep(tmp_path: Path) -> subprocess.Popen:
+    """A Ray sweep of runs far too long to end by themselves (3 runs: on 2 CPUs one is queued),
+    returned once a run has made a few episodes."""
     (tmp_path / "s.toml").write_text(LONG)
     sweep = subprocess.Popen([TOLD, "sweep", "s.toml", "--ray", "local"], cwd=tmp_path, start_new_session=True,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    episodes = tmp_path / "runs/default/seed_0/train.jsonl"
     t0 = time.time()
-    while not (episodes.exists() and episodes.read_text().count("episode_return") >= 3):
-        assert sweep.poll() is None and time.time() - t0 < 180, "the run never started"
+    while not any(p.read_text().count("episode_return") >= 3 for p in tmp_path.glob("runs/default/seed_*/train.jsonl")):
+        assert sweep.poll() is None and time.time() - t0 < 180, "no run started"
         time.sleep(0.5)
+    return sweep
+
+
+def assert_stopped_in_order(tmp_path: Path) -> None:
+    """Every started run stopped as told train stops on SIGTERM (checkpointed: `interrupted`, the
+    sweep resumes it); a queued one never started."""
+    states = status(tmp_path)
+    started = 0
+    for seed in range(3):
+        head = tmp_path / f"runs/default/seed_{seed}/run.json"
+        if head.exists():
+            assert json.loads(head.read_text())["status"] == "interrupted", f"seed {seed} was not stopped in order"
+            assert states[f"default/seed_{seed}"]["state"] == "resume"
+            started += 1
+        else:
+            assert states[f"default/seed_{seed}"]["state"] == "start"
+    assert started >= 1
+
+
+def test_a_ray_sweep_stopped_by_a_signal_to_its_group_leaves_its_runs_checkpointed_to_resume(tmp_path):
+    # The signal goes to the sweep's whole process group, as Ctrl-C or `kill -- -PGID` sends it.
+    sweep = start_long_ray_sweep(tmp_path)
     os.killpg(sweep.pid, signal.SIGTERM)
     try:
         _, err = sweep.communicate(timeout=180)
     except subprocess.TimeoutExpired:
         os.killpg(sweep.pid, signal.SIGKILL)
         raise AssertionError("the sweep did not stop within 180 s of SIGTERM") from None
-    assert sweep.returncode not in (0, -signal.SIGTERM), err
-    assert "stopped: 1 of 1 runs not finished" in err and "resumes them" in err, err
-    head = json.loads((tmp_path / "runs/default/seed_0/run.json").read_text())
-    assert head["status"] == "interrupted", "the run stopped as told train stops on SIGTERM: checkpointed"
-    assert status(tmp_path)["default/seed_0"]["state"] == "resume"
+    assert sweep.returncode == 1, err
+    assert "stopped: 3 of 3 runs not finished; the started ones checkpointed where they were" in err, err
+    assert_stopped_in_order(tmp_path)
+
+
+def test_a_ray_driver_whose_sweep_is_killed_stops_its_runs_in_order(tmp_path):
+    # SIGKILL to the sweep alone: it cannot forward anything; the driver sees its parent gone.
+    sweep = start_long_ray_sweep(tmp_path)
+    sweep.kill()
+    sweep.wait(timeout=60)
+    t0 = time.time()
+    while any(json.loads(p.read_text())["status"] == "running" for p in tmp_path.glob("runs/default/seed_*/run.json")):
+        assert time.time() - t0 < 180, "runs still training 180 s after their sweep was killed"
+        time.sleep(0.5)
+    # The driver, which still holds the sweep's stderr, ends too.
+    _, err = sweep.communicate(timeout=180)
+    assert "the sweep that started this driver is gone" in err, err
+    assert_stopped_in_order(tmp_path)
 
 
 NAMED = """

@@ -16,7 +16,7 @@ or within a run's random seed steps, or from the spec's `[plot] final_from`.
 from __future__ import annotations
 
 import subprocess
-from datetime import datetime
+from datetime import datetime, timezone
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -418,9 +418,9 @@ def builds_line(variants: list[Variant], extras: list[Variant]) -> str:
 
 @dataclass
 class RunTime:
-    """One run's wall time: its eval.csv's last `wall_s` (the seconds its processes ran, summed
-    over resumes: a resumed run's clock goes on from its last kept evaluation), and the UTC start
-    and end its run.json records."""
+    """One run's wall time: its eval.csv's last `wall_s` (the seconds its processes ran for the
+    work it kept: a resumed run's clock goes on from its last kept evaluation, so the time spent
+    past it before an interruption is not counted), and the start and end its run.json records."""
 
     dir: Path
     wall_s: float | None
@@ -430,10 +430,12 @@ class RunTime:
 
 
 def _utc(text) -> datetime | None:
+    """An ISO time as UTC (one without an offset is taken as UTC), or None."""
     try:
-        return datetime.fromisoformat(str(text).replace("Z", "+00:00")) if text else None
+        t = datetime.fromisoformat(str(text).replace("Z", "+00:00")) if text else None
     except ValueError:
         return None
+    return t.replace(tzinfo=timezone.utc) if t and t.tzinfo is None else t.astimezone(timezone.utc) if t else None
 
 
 def run_time(run_dir: Path) -> RunTime:
@@ -452,35 +454,43 @@ def _dur(s: float) -> str:
 
 
 def _wall_cells(times: list[RunTime]) -> tuple[str, str, str, str]:
-    """(run time summed, a run's range, first start, last end) of some runs."""
+    """(run time summed, a run's range, first start, last end) of some runs; the sum says how
+    many runs it leaves out for want of a `wall_s`."""
     walls = [t.wall_s for t in times if t.wall_s is not None]
     starts = [t.start for t in times if t.start]
     ends = [t.end for t in times if t.end]
     missing = len(times) - len(walls)
-    total = _dur(sum(walls)) + (f" ({missing} without a wall clock)" if missing else "") if walls else "—"
+    total = (_dur(sum(walls)) if walls else "—") + (f" ({missing} run{'s' * (missing != 1)} without a wall clock)" if missing else "")
     each = (f"{min(walls):,.0f}-{max(walls):,.0f} s" if len(walls) > 1 else f"{walls[0]:,.0f} s") if walls else "—"
     fmt = lambda t: t.strftime("%Y-%m-%d %H:%M")  # noqa: E731
     return total, each, fmt(min(starts)) if starts else "—", fmt(max(ends)) if ends else "—"
 
 
 def wall_line(variants: list[Variant]) -> str:
-    """ "Wall time: 10 runs, 1.7 h of run time (258-889 s a run, ...), made from ... to ... UTC"
+    """ "Wall time: 10 runs, 1.7 h of run time (258-889 s a run; ...), made from ... to ... UTC"
     for a figure's own runs ("" when it has none)."""
     times = [run_time(d) for v in variants for d in v.run_dirs]
     if not times:
         return ""
     total, each, first, last = _wall_cells(times)
-    return (f"Wall time: {len(times)} run{'s' * (len(times) != 1)}, {total} of run time ({each} a run, one thread each; "
+    return (f"Wall time: {len(times)} run{'s' * (len(times) != 1)}, {total} of run time ({each} a run; "
             f"each run's last `wall_s`), made from {first} to {last} UTC (first start to last end, "
             "interruptions and other runs on the machine included).")
 
 
 def wall_table(specs: list[Spec], root: Path = Path(".")) -> str:
-    """The wall time of every run the report reads, per spec (a run folder two specs share is
-    counted under the first) and build, and over all specs per build: what the figures cost."""
+    """The wall time of every run the report reads, per spec and build, and over all specs per
+    build: what the figures cost. A run folder is counted once: under the spec whose own runs it
+    is, else under the first spec that draws it beside its own."""
     seen: set[Path] = set()
-    rows: list[tuple[str, str, list[RunTime]]] = []
-    everything: list[RunTime] = []
+    per_spec: dict[str, list[RunTime]] = {s.name: [] for s in specs}
+    for own in (True, False):
+        for s in specs:
+            for v in list(s.variants) if own else extra_runs(s, root):
+                for d in map(Path, v.run_dirs):
+                    if d.resolve() not in seen:
+                        seen.add(d.resolve())
+                        per_spec[s.name].append(run_time(d))
 
     def by_build(times: list[RunTime]) -> list[tuple[str, list[RunTime]]]:
         groups: dict[str, list[RunTime]] = {}
@@ -488,21 +498,15 @@ def wall_table(specs: list[Spec], root: Path = Path(".")) -> str:
             groups.setdefault(t.revision, []).append(t)
         return sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
 
-    for s in specs:
-        dirs = [Path(d) for v in list(s.variants) + extra_runs(s, root) for d in v.run_dirs]
-        times = []
-        for d in dirs:
-            if d.resolve() not in seen:
-                seen.add(d.resolve())
-                times.append(run_time(d))
-        rows += [(s.name, rev, ts) for rev, ts in by_build(times)]
-        everything += times
+    rows = [(name, rev, ts) for name, times in per_spec.items() for rev, ts in by_build(times)]
     if not rows:
         return ""
-    text = ("\n## Wall time\n\nEvery run this report reads, once (a run folder two specs share is counted under the first), "
-            "by spec and build: the seconds its processes ran (its eval.csv's last `wall_s`, one thread a run, summed over "
-            "resumes), and when it was made (run.json's first start and last end, UTC). Runs made side by side share "
-            "the machine, so their summed run time exceeds the time the machine took.\n\n"
+    everything = [t for times in per_spec.values() for t in times]
+    text = ("\n## Wall time\n\nEvery run this report reads, once (under the spec whose runs it is, else the first spec "
+            "that draws it), by spec and build: the seconds its processes ran for the work it kept (its eval.csv's last "
+            "`wall_s`: a resumed run's clock goes on from its last kept evaluation), and when it was made (run.json's "
+            "first start and last end, UTC). Runs made side by side share the machine, so their summed run time exceeds "
+            "the time the machine took.\n\n"
             "| spec | build | runs | run time | a run | first start | last end |\n|---|---|---|---|---|---|---|\n")
     for name, rev, ts in rows + [("**all specs**", rev, ts) for rev, ts in by_build(everything)]:
         total, each, first, last = _wall_cells(ts)

@@ -14,11 +14,14 @@ group does not reach a local Ray instance's processes before the runs have stopp
 forwards SIGINT and SIGTERM to it. Stopped so, the driver cancels the queued tasks and asks each
 started run to stop as `told train` stops on SIGTERM: it finishes the episode in progress and
 checkpoints, so a later `told sweep` resumes it where it was. The driver waits for that, shuts
-Ray down and exits 130; a second signal shuts Ray down at once (the runs then resume from their
-last periodic checkpoints).
+Ray down and exits 130; a second signal shuts Ray down at once and exits 131 (the runs then
+resume from their last periodic checkpoints). The same stop happens when the sweep itself is
+gone (killed by a signal it cannot catch): the driver checks for its parent every second. A task
+Ray loses (its worker or node died) fails that run alone.
 """
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -35,12 +38,14 @@ def _stop(signum, frame):
 # ends in ray.shutdown (ray.init's exit handler) rather than in orphaned Ray processes; and again
 # after ray.init, which installs a SIGTERM handler of its own that ends the driver at once.
 signal.signal(signal.SIGTERM, _stop)
+signal.signal(signal.SIGHUP, _stop)
 req = json.load(open(sys.argv[1]))
 if req["address"] == "local":
     ray.init(include_dashboard=False, log_to_driver=False)
 else:
     ray.init(address=req["address"], log_to_driver=False)
 signal.signal(signal.SIGTERM, _stop)
+signal.signal(signal.SIGHUP, _stop)
 
 
 @ray.remote(num_cpus=1)
@@ -61,33 +66,56 @@ def run(job, cwd):
     return job["label"], rc, time.time() - t0, node
 
 
-resources = ray.cluster_resources()
-device = req.get("device", "cpu")
-on_gpu = device == "cuda" or (device == "auto" and resources.get("GPU", 0) > 0)
-if device == "cuda" and resources.get("GPU", 0) == 0:
-    print("told sweep --ray --device cuda: the Ray cluster has no GPUs; use --device cpu or auto", file=sys.stderr)
-    ray.shutdown()
-    sys.exit(2)
-where = f"{resources.get('GPU', 0):.0f} GPUs" if on_gpu else f"{resources.get('CPU', 0):.0f} CPUs"
-print(f"==> Ray: {len(req['jobs'])} runs on {where}", file=sys.stderr, flush=True)
+class _ParentGone(KeyboardInterrupt):
+    """The sweep that started the driver is gone (killed without a chance to forward a signal):
+    the runs are stopped as on SIGTERM rather than left training unwatched."""
+
+
+def _check_parent(parent):
+    if os.getppid() != parent:
+        raise _ParentGone
+
+
+parent = os.getppid()
+labels = {}
 pending = []
-for job in req["jobs"]:
-    if on_gpu:
-        job = {**job, "argv": job["argv"] + ["--device", "cuda"]}
-        pending.append(run.options(num_gpus=float(job["gpu_share"])).remote(job, req["cwd"]))
-    else:
-        pending.append(run.remote(job, req["cwd"]))
 failed = 0
 n = 0
 try:
+    resources = ray.cluster_resources()
+    device = req.get("device", "cpu")
+    on_gpu = device == "cuda" or (device == "auto" and resources.get("GPU", 0) > 0)
+    if device == "cuda" and resources.get("GPU", 0) == 0:
+        print("told sweep --ray --device cuda: the Ray cluster has no GPUs; use --device cpu or auto", file=sys.stderr)
+        ray.shutdown()
+        sys.exit(2)
+    where = f"{resources.get('GPU', 0):.0f} GPUs" if on_gpu else f"{resources.get('CPU', 0):.0f} CPUs"
+    print(f"==> Ray: {len(req['jobs'])} runs on {where}", file=sys.stderr, flush=True)
+    for job in req["jobs"]:
+        if on_gpu:
+            job = {**job, "argv": job["argv"] + ["--device", "cuda"]}
+            ref = run.options(num_gpus=float(job["gpu_share"])).remote(job, req["cwd"])
+        else:
+            ref = run.remote(job, req["cwd"])
+        labels[ref] = job["label"]
+        pending.append(ref)
     while pending:
-        ready, pending = ray.wait(pending, num_returns=1)
-        label, rc, secs, node = ray.get(ready[0])
+        _check_parent(parent)
+        ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+        if not ready:
+            continue
         n += 1
+        try:
+            label, rc, secs, node = ray.get(ready[0])
+            where = f"{secs:.0f} s, on Ray node {node[:12]}"
+        except ray.exceptions.RayError as e:
+            # A task Ray lost (its worker or node died, out of memory): that run alone failed.
+            label, rc, where = labels[ready[0]], -1, f"Ray: {type(e).__name__}"
         failed += rc != 0
-        print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({secs:.0f} s, on Ray node {node[:12]})", file=sys.stderr, flush=True)
-except KeyboardInterrupt:
-    print("==> Ray: stopping: the started runs finish their episode and checkpoint (a later told sweep resumes them; "
+        print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({where})", file=sys.stderr, flush=True)
+except KeyboardInterrupt as stop:
+    why = "the sweep that started this driver is gone" if isinstance(stop, _ParentGone) else "stopping"
+    print(f"==> Ray: {why}: the started runs finish their episode and checkpoint (a later told sweep resumes them; "
           "interrupt again to stop at once)", file=sys.stderr, flush=True)
     try:
         for ref in pending:
@@ -95,10 +123,12 @@ except KeyboardInterrupt:
         for ref in pending:
             try:
                 ray.get(ref)
-            except (ray.exceptions.TaskCancelledError, ray.exceptions.RayTaskError):
+            except ray.exceptions.RayError:
                 pass
     except KeyboardInterrupt:
         print("==> Ray: stopped at once (the runs resume from their last checkpoints)", file=sys.stderr, flush=True)
+        ray.shutdown()
+        sys.exit(131)
     ray.shutdown()
     sys.exit(130)
 ray.shutdown()

@@ -810,30 +810,30 @@ pub fn ray_request(told: &Path, todo: &[(Job, bool)], address: &str, device: &st
     json!({"address": address, "cwd": cwd, "device": device, "jobs": jobs})
 }
 
-/// SIGINT and SIGTERM the sweep received while the Ray driver ran.
+/// SIGINT, SIGTERM and SIGHUP the sweep received while the Ray driver ran.
 static SIGNALS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-/// Counts SIGINT and SIGTERM in [`SIGNALS`] instead of ending the sweep (its Ray driver is told).
+/// The signals a sweep on Ray hands to its driver instead of ending.
+const FORWARDED: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+
+/// Counts [`FORWARDED`] signals in [`SIGNALS`] instead of ending the sweep (its Ray driver is
+/// told); returns the dispositions they had, for [`restore_signals`].
 #[allow(unsafe_code)]
-fn install_forwarding_handler() {
+fn install_forwarding_handler() -> [libc::sighandler_t; 3] {
     extern "C" fn on_signal(_: libc::c_int) {
         SIGNALS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
     }
     let handler = on_signal as extern "C" fn(libc::c_int);
     // SAFETY: the handler only touches an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, handler as libc::sighandler_t);
-    }
+    FORWARDED.map(|sig| unsafe { libc::signal(sig, handler as libc::sighandler_t) })
 }
 
-/// SIGINT and SIGTERM end the sweep again, once its Ray driver has exited.
+/// The dispositions [`install_forwarding_handler`] replaced, once the Ray driver has exited.
 #[allow(unsafe_code)]
-fn restore_default_signals() {
-    // SAFETY: resetting a signal's disposition to its default.
-    unsafe {
-        libc::signal(libc::SIGINT, libc::SIG_DFL);
-        libc::signal(libc::SIGTERM, libc::SIG_DFL);
+fn restore_signals(before: [libc::sighandler_t; 3]) {
+    for (sig, old) in FORWARDED.into_iter().zip(before) {
+        // SAFETY: putting back a disposition libc::signal returned.
+        unsafe { libc::signal(sig, old) };
     }
 }
 
@@ -841,6 +841,21 @@ fn restore_default_signals() {
 fn forward_sigterm(child: &Child) {
     // SAFETY: kill(2) on the pid of a child not yet reaped (try_wait has not returned it).
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+}
+
+/// Waits for the Ray driver, forwarding each counted signal to it as SIGTERM.
+fn wait_forwarding(child: &mut Child) -> std::io::Result<std::process::ExitStatus> {
+    let mut forwarded = 0;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        while forwarded < SIGNALS.load(std::sync::atomic::Ordering::SeqCst) {
+            forward_sigterm(child);
+            forwarded += 1;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }
 
 fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun: Option<&Target>) -> anyhow::Result<Vec<Outcome>> {
@@ -852,35 +867,32 @@ fn run_ray(told: &Path, todo: &[(Job, bool)], address: &str, device: &str, rerun
     let t0 = Instant::now();
     // A process group of its own: a signal to the sweep's group (Ctrl-C, `kill -- -PGID`) would
     // otherwise reach a local Ray instance's processes too and end the runs before they checkpoint.
-    // The sweep forwards SIGINT and SIGTERM to the driver instead, which stops the runs as
-    // `told train` stops on SIGTERM (ray_driver.py).
-    // (Counted from before the driver starts, so that no signal in between ends the sweep alone.)
+    // The sweep forwards SIGINT, SIGTERM and SIGHUP to the driver instead, which stops the runs as
+    // `told train` stops on SIGTERM (ray_driver.py); the driver stops them too if the sweep dies.
+    // (Counted from before the driver starts, so that no signal in between ends the sweep alone;
+    // no stdin, which a process outside the terminal's foreground group must not read.)
     use std::os::unix::process::CommandExt;
-    install_forwarding_handler();
-    let spawned = Command::new(&py).arg("-c").arg(RAY_DRIVER).arg(&req_path).process_group(0).spawn();
-    let mut child = match spawned {
-        Ok(child) => child,
-        Err(e) => {
-            restore_default_signals();
-            return Err(e).with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()));
-        }
-    };
-    let mut forwarded = 0;
-    let status = loop {
-        if let Some(status) = child.try_wait()? {
-            break status;
-        }
-        while forwarded < SIGNALS.load(std::sync::atomic::Ordering::SeqCst) {
-            forward_sigterm(&child);
-            forwarded += 1;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    restore_default_signals();
+    let before = install_forwarding_handler();
+    let waited = Command::new(&py)
+        .arg("-c")
+        .arg(RAY_DRIVER)
+        .arg(&req_path)
+        .stdin(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .with_context(|| format!("cannot start `{}` for the Ray driver; Ray needs the project's Python environment (scripts/bootstrap.sh)", py.display()))
+        .and_then(|mut child| wait_forwarding(&mut child).context("waiting for the Ray driver"));
+    restore_signals(before);
     let _ = std::fs::remove_file(&req_path);
-    if forwarded > 0 {
+    let status = waited?;
+    if SIGNALS.load(std::sync::atomic::Ordering::SeqCst) > 0 {
         let left = todo.iter().filter(|(j, _)| !finished(j)).count();
-        bail!("stopped: {left} of {} runs not finished; the started ones checkpointed where they were, and the same told sweep command resumes them", todo.len());
+        let how = match status.code() {
+            Some(130) => "the started ones checkpointed where they were",
+            Some(131) => "stopped at once, the started ones resume from their last periodic checkpoints",
+            _ => "the Ray driver ended without stopping them in order, so they resume from their last periodic checkpoints",
+        };
+        bail!("stopped: {left} of {} runs not finished; {how}; the same told sweep command resumes them", todo.len());
     }
     if !status.success() && todo.iter().all(|(j, _)| !finished(j)) {
         bail!("the Ray driver failed ({status}) before any run finished; see its message above");

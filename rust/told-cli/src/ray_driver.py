@@ -11,7 +11,7 @@ when any run failed, 2 when `cuda` was asked of a cluster without GPUs.
 
 `told sweep` starts the driver in a process group of its own (so that a signal to the sweep's
 group does not reach a local Ray instance's processes before the runs have stopped) and
-forwards SIGINT and SIGTERM to it. Stopped so, the driver cancels the queued tasks and asks each
+forwards SIGINT, SIGTERM and SIGHUP to it as SIGTERM. Stopped so, the driver cancels the queued tasks and asks each
 started run to stop as `told train` stops on SIGTERM: it finishes the episode in progress and
 checkpoints, so a later `told sweep` resumes it where it was. The driver waits for that, shuts
 Ray down and exits 130; a second signal shuts Ray down at once and exits 131 (the runs then
@@ -34,18 +34,22 @@ def _stop(signum, frame):
     raise KeyboardInterrupt
 
 
-# SIGTERM as SIGINT (KeyboardInterrupt) from the start, so that even a signal during ray.init
-# ends in ray.shutdown (ray.init's exit handler) rather than in orphaned Ray processes; and again
-# after ray.init, which installs a SIGTERM handler of its own that ends the driver at once.
-signal.signal(signal.SIGTERM, _stop)
-signal.signal(signal.SIGHUP, _stop)
+def _take_signals():
+    """SIGTERM and SIGHUP as SIGINT: a KeyboardInterrupt."""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
+
+
+# From the start, so that even a signal during ray.init ends in ray.shutdown (ray.init's exit
+# handler) rather than in orphaned Ray processes; and again after ray.init, which installs a
+# SIGTERM handler of its own that ends the driver at once.
+_take_signals()
 req = json.load(open(sys.argv[1]))
 if req["address"] == "local":
     ray.init(include_dashboard=False, log_to_driver=False)
 else:
     ray.init(address=req["address"], log_to_driver=False)
-signal.signal(signal.SIGTERM, _stop)
-signal.signal(signal.SIGHUP, _stop)
+_take_signals()
 
 
 @ray.remote(num_cpus=1)
@@ -69,11 +73,6 @@ def run(job, cwd):
 class _ParentGone(KeyboardInterrupt):
     """The sweep that started the driver is gone (killed without a chance to forward a signal):
     the runs are stopped as on SIGTERM rather than left training unwatched."""
-
-
-def _check_parent(parent):
-    if os.getppid() != parent:
-        raise _ParentGone
 
 
 parent = os.getppid()
@@ -100,19 +99,20 @@ try:
         labels[ref] = job["label"]
         pending.append(ref)
     while pending:
-        _check_parent(parent)
+        if os.getppid() != parent:
+            raise _ParentGone
         ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
         if not ready:
             continue
         n += 1
         try:
             label, rc, secs, node = ray.get(ready[0])
-            where = f"{secs:.0f} s, on Ray node {node[:12]}"
+            how = f"{secs:.0f} s, on Ray node {node[:12]}"
         except ray.exceptions.RayError as e:
             # A task Ray lost (its worker or node died, out of memory): that run alone failed.
-            label, rc, where = labels[ready[0]], -1, f"Ray: {type(e).__name__}"
+            label, rc, how = labels[ready[0]], -1, f"Ray: {type(e).__name__}"
         failed += rc != 0
-        print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({where})", file=sys.stderr, flush=True)
+        print(f"[{n}/{len(req['jobs'])}] {'done  ' if rc == 0 else 'FAILED'} {label} ({how})", file=sys.stderr, flush=True)
 except KeyboardInterrupt as stop:
     why = "the sweep that started this driver is gone" if isinstance(stop, _ParentGone) else "stopping"
     print(f"==> Ray: {why}: the started runs finish their episode and checkpoint (a later told sweep resumes them; "

@@ -306,8 +306,16 @@ def test_the_verification_file_is_read_and_shown(tmp_path):
     assert "not verified at it" not in claims.verification_line(v, current="abc1234" + "0" * 33)
     assert runs.read_verification(tmp_path / "none.json") is None and claims.verification_line(None) == "not verified"
     spec = make_spec(tmp_path, {"v": flat([1, 2, 3])})
-    report = claims.write_report([spec], {spec.slug: tmp_path / "f.png"}, tmp_path / "README.md", "full", root=tmp_path)
-    assert "4 reproduced, 1 differs from step 250, 1 cannot be checked" in report
+    report = lambda: claims.write_report([spec], {spec.slug: tmp_path / "f.png"}, tmp_path / "README.md", "full", root=tmp_path)  # noqa: E731
+    # The file above checked other folders than the figure's runs: it says nothing of them.
+    assert "Verification (`told sweep --verify`): not verified (the last verification, at abc1234, checked other runs)." in report()
+    # Only the verdicts on the figure's own runs count, and the ones left unchecked are said; a
+    # verdict on the run a folder held before (another build) is not this run's.
+    ver["runs"][0]["dir"], ver["runs"][4]["dir"] = "demo/v/seed_0", str(tmp_path / "demo" / "v" / "seed_1")
+    ver["runs"][4]["build"] = "abc1234" + "0" * 33
+    ver["runs"][1] |= {"dir": "demo/v/seed_2", "build": "f4cd167" + "0" * 33}
+    path.write_text(json.dumps(ver))
+    assert "verified at abc1234, first 2 evaluations of each run: 1 reproduced, 1 differs from step 250; 1 of the 3 runs shown not verified." in report()
     path.unlink()
     assert "Verification (`told sweep --verify`): not verified." in claims.write_report([spec], {spec.slug: tmp_path / "f.png"}, tmp_path / "README.md", "full", root=tmp_path)
     path.write_text(json.dumps({"revision": "abc1234", "runs": [{"dir": "x", "status": "same"}]}))

@@ -536,26 +536,37 @@ def _current_revision(root: Path) -> str | None:
     return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else None
 
 
-def verification_line(ver: Verification | None, current: str | None = None) -> str:
+def verification_line(ver: Verification | None, current: str | None = None, shown: list[tuple[Path, str]] | None = None, root: Path = Path(".")) -> str:
     """ "verified at abc1234: 4 reproduced, 1 differs from step 250, 1 cannot be checked (why)",
-    or "not verified"."""
+    or "not verified". With `shown` (the run folders a figure reads, each with its run's build)
+    only the verdicts on those runs count: a verification of other folders, or of the run a
+    folder held before, says nothing of these."""
     if ver is None:
         return "not verified"
+    rev = short_rev(ver.revision)
+    verdicts = ver.runs
+    if shown is not None:
+        norm = lambda d: (Path(d) if Path(d).is_absolute() else root / d).resolve()  # noqa: E731
+        builds = {norm(d): b for d, b in shown}
+        verdicts = [r for r in ver.runs if norm(r["dir"]) in builds and (not r["build"] or r["build"] == builds[norm(r["dir"])])]
+        if not verdicts:
+            return f"not verified (the last verification, at {rev}, checked other runs)"
     parts = []
-    if n := ver.count("reproduced"):
+    if n := sum(r["status"] == "reproduced" for r in verdicts):
         parts.append(f"{n} reproduced")
-    differs = [r for r in ver.runs if r["status"] == "differs"]
+    differs = [r for r in verdicts if r["status"] == "differs"]
     if differs:
         steps = sorted({r["step"] for r in differs if r["step"] is not None})
         at = f" from step {steps[0]:,.0f}" if len(steps) == 1 else f" from steps {', '.join(f'{s:,.0f}' for s in steps)}" if steps else ""
         parts.append(f"{len(differs)} differ{'s' if len(differs) == 1 else ''}{at}")
-    cannot = [r for r in ver.runs if r["status"] == "cannot be checked"]
+    cannot = [r for r in verdicts if r["status"] == "cannot be checked"]
     if cannot:
         whys = list(dict.fromkeys(r["why"] for r in cannot if r["why"]))
         parts.append(f"{len(cannot)} cannot be checked" + (f" ({'; '.join(whys)})" if whys else ""))
-    rev = short_rev(ver.revision)
     k = f", first {ver.k} evaluations of each run" if ver.k else ""
     line = f"verified at {rev}{k}: " + (", ".join(parts) if parts else "no runs")
+    if shown is not None and len(verdicts) < len(shown):
+        line += f"; {len(shown) - len(verdicts)} of the {len(shown)} runs shown not verified"
     if current and not current.startswith(ver.revision.removesuffix("-dirty")[:7]):
         line += f" (the current revision is {current[:7]}: not verified at it)"
     return line
@@ -594,7 +605,7 @@ def figure_section(s: Spec, root: Path, profile: str, figure: str, current: str 
         text += wall + "\n\n"
     try:
         ver = read_verification(verify_path(s, root))
-        text += f"Verification (`told sweep --verify`): {verification_line(ver, current)}.\n\n"
+        text += f"Verification (`told sweep --verify`): {verification_line(ver, current, [(d, b) for v in s.variants for d, b in zip(v.run_dirs, v.revisions)], root)}.\n\n"
     except ValueError as e:
         text += f"Verification: cannot read it ({e}).\n\n"
     if s.tuning_seeds is None:

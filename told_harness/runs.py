@@ -510,7 +510,8 @@ VERIFY_STATUSES = ("reproduced", "differs", "cannot be checked")
 class Verification:
     """`results/verify/<spec>.json`: the build `revision` reran the first `k` evaluations of each
     run (`runs`: dicts with `dir`, `status` (one of VERIFY_STATUSES), `step` (where a run that
-    differs first differs, else None) and `why`)."""
+    differs first differs, else None), `why` and `build`, the committed run's build; "" when the
+    file does not say)."""
 
     revision: str
     k: int | None
@@ -546,6 +547,6 @@ def read_verification(path: str | Path) -> Verification | None:
         if not isinstance(r, dict) or r.get("status") not in VERIFY_STATUSES:
             raise ValueError(f"{path}: runs[{i}]: status must be one of {', '.join(VERIFY_STATUSES)}, not {r.get('status') if isinstance(r, dict) else r!r}")
         step = r.get("step")
-        runs.append({"dir": str(r.get("dir", "")), "status": r["status"], "step": None if step is None else float(step), "why": str(r.get("why") or "")})
+        runs.append({"dir": str(r.get("dir", "")), "status": r["status"], "step": None if step is None else float(step), "why": str(r.get("why") or ""), "build": str(r.get("build") or "")})
     k = raw.get("k")
     return Verification(raw["revision"], None if k is None else int(k), runs, path)

@@ -75,7 +75,10 @@ DTYPES = {"float32": torch.float32, "float64": torch.float64, "int64": torch.int
 
 
 def tensor_in(t):
-    return torch.tensor(t["data"], dtype=DTYPES[t["dtype"]]).reshape(t["shape"])
+    """A tensor of the request; a float one in the default dtype (float64 for a request with
+    "float64": the same numbers, computed without float32's rounding)."""
+    x = torch.tensor(t["data"], dtype=DTYPES[t["dtype"]]).reshape(t["shape"])
+    return x.to(torch.get_default_dtype()) if x.is_floating_point() else x
 
 
 def tensor_out(x):
@@ -243,8 +246,8 @@ class WorldModel(nn.Module):
 class RunningScale:
     def __init__(self, cfg, value):
         self.cfg = cfg
-        self.value = torch.tensor([value], dtype=torch.float32)
-        self._percentiles = torch.tensor([5, 95], dtype=torch.float32)
+        self.value = torch.tensor([value], dtype=torch.get_default_dtype())
+        self._percentiles = torch.tensor([5, 95], dtype=torch.get_default_dtype())
 
     def _positions(self, x_shape):
         positions = self._percentiles * (x_shape - 1) / 100
@@ -365,14 +368,14 @@ class Agent:
     def _estimate_value(self, z, actions):
         cfg = self.cfg
         G, discount = 0, 1
-        termination = torch.zeros(cfg.num_samples, 1, dtype=torch.float32)
+        termination = torch.zeros(cfg.num_samples, 1)
         for t in range(cfg.horizon):
             reward = two_hot_inv(self.model.reward(z, actions[t]), cfg)
             z = self.model.next(z, actions[t])
             G = G + discount * (1 - termination) * reward
             discount = discount * self.discount
             if cfg.episodic:
-                termination = torch.clip(termination + (self.model.termination(z) > 0.5).float(), max=1.0)
+                termination = torch.clip(termination + (self.model.termination(z) > 0.5).to(termination.dtype), max=1.0)
         if not cfg.terminal_q:
             return G
         action, _ = self.model.pi(z)
@@ -392,7 +395,7 @@ class Agent:
             probe["pi_actions"] = tensor_out(pi_actions)
         z = z.repeat(cfg.num_samples, 1)
         mean = torch.zeros(cfg.horizon, cfg.action_dim)
-        std = torch.full((cfg.horizon, cfg.action_dim), cfg.max_std, dtype=torch.float)
+        std = torch.full((cfg.horizon, cfg.action_dim), cfg.max_std)
         if not t0:
             mean[:-1] = self._prev_mean[1:]
         actions = torch.empty(cfg.horizon, cfg.num_samples, cfg.action_dim)
@@ -541,6 +544,8 @@ def run_plan(req):
 def main():
     torch.set_num_threads(1)
     req = json.load(sys.stdin)
+    if req.get("float64"):
+        torch.set_default_dtype(torch.float64)
     out = run_update(req) if req["op"] == "update" else run_plan(req)
     out["versions"] = {"torch": torch.__version__}
     json.dump(out, sys.stdout)

@@ -19,7 +19,10 @@
 //! largest element for elements that are sums cancelling to nearly 0). Two kinds of tensor
 //! need a larger floor, each explained where it is set: Adam's moments (1e-5 of the largest
 //! element, [`grad_floor`]) and the parameters after a step (5% of an Adam step more,
-//! [`param_floor`]). The second moments are compared as their square roots. Both sides run the same
+//! [`param_floor`]); for both, where it is larger, 4 times the official code's own float32
+//! error, which the reference measures by running the same updates again in float64
+//! ([`moment_floor`]: how far rounding moves them depends on the CPU's kernels). The second
+//! moments are compared as their square roots. Both sides run the same
 //! libtorch in float32; what differs is the order of operations (ours fuses Mish, writes
 //! SimNorm and the two-hot decoding out, batches the Q ensemble), which moves the last bits.
 //!
@@ -148,6 +151,21 @@ fn param_floor(lr: f64, updates: usize) -> f64 {
 /// with TOLD_REFERENCE_REPORT=1, which prints each comparison's need instead of failing).
 fn grad_floor(reference: &Tensor) -> f64 {
     1e-5 * reference.abs().max().double_value(&[])
+}
+
+/// How many times the official code's own float32 error (its distance from the same updates
+/// in float64) a moment or parameter of ours may be off it, where that is above the fixed floor.
+const ROUNDING_TIMES: f64 = 4.0;
+
+/// The Adam moments' floor: [`grad_floor`], or [`ROUNDING_TIMES`] the official code's own
+/// float32 rounding where that is larger: the largest difference between its float32 moment
+/// (`reference`) and the same updates run in float64 (`exact`). How far cancelling sums move
+/// depends on the CPU's kernels (on an AVX-512 EPYC the policy's and a Q layer's moments
+/// moved by up to 3.0e-5 of the largest element, against 3.6e-6 where the fixed floor was
+/// measured), and the reference's own error moves with them; a wrong term moves one side only.
+fn moment_floor(reference: &Tensor, exact: &Tensor) -> f64 {
+    let own = (reference - exact).abs().max().double_value(&[]);
+    grad_floor(reference).max(ROUNDING_TIMES * own)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -284,12 +302,17 @@ fn update_case(c: &Case) {
     }
     let req = json!({"op": "update", "cfg": cfg_json(&a), "params": init, "q_order": q_order, "scale": 1.0, "updates": updates});
     let ans = reference(&req);
+    // The same updates in float64: how far the official code's own float32 rounding takes each
+    // Adam moment from the exact value, the scale of the moments' floor (see `moment_floor`).
+    let mut req64 = req.clone();
+    req64["float64"] = json!(true);
+    let ans64 = reference(&req64);
     let mut worst_seen: BTreeMap<String, f64> = BTreeMap::new();
     let mut note = |k: &str, w: f64| {
         let e = worst_seen.entry(k.to_string()).or_insert(0.0);
         *e = e.max(w);
     };
-    for (u, ((info, td, scale, params, moments), r)) in rust.iter().zip(ans["updates"].as_array().unwrap()).enumerate() {
+    for (u, (((info, td, scale, params, moments), r), r64)) in rust.iter().zip(ans["updates"].as_array().unwrap()).zip(ans64["updates"].as_array().unwrap()).enumerate() {
         let at = |what: &str| format!("{c:?} update {}: {what}", u + 1);
         let l = &r["losses"];
         for (name, v) in [
@@ -306,17 +329,19 @@ fn update_case(c: &Case) {
         note("pi_grad_norm", check_scalar(&at("pi_grad_norm"), info.pi_grad_norm, &r["pi_grad_norm"]));
         let ref_params = r["params"].as_object().unwrap();
         for (name, t) in params {
-            let want = ref_params.get(name).unwrap_or_else(|| panic!("{}: the reference has no '{name}'", at("params")));
-            note("params", check_with_floor(&at(name), t, &dec(want), param_floor(a.learner().resolved().config().lr, u + 1)));
+            let want = dec(ref_params.get(name).unwrap_or_else(|| panic!("{}: the reference has no '{name}'", at("params"))));
+            let floor = param_floor(a.learner().resolved().config().lr, u + 1).max(ROUNDING_TIMES * (&want - dec(&r64["params"][name])).abs().max().double_value(&[]));
+            note("params", check_with_floor(&at(name), t, &want, floor));
         }
         assert_eq!(ref_params.len(), params.len(), "{}: the reference has other tensors", at("params"));
         for (name, m, v) in moments {
             let (m_ref, v_ref) = (dec(&r["exp_avg"][name]), dec(&r["exp_avg_sq"][name]).sqrt());
-            note("exp_avg", check_with_floor(&at(&format!("{name} exp_avg")), m, &m_ref, grad_floor(&m_ref)));
+            let (m_64, v_64) = (dec(&r64["exp_avg"][name]), dec(&r64["exp_avg_sq"][name]).sqrt());
+            note("exp_avg", check_with_floor(&at(&format!("{name} exp_avg")), m, &m_ref, moment_floor(&m_ref, &m_64)));
             // The second moment is a mean of squared gradients: compared as its square root,
             // on the gradients' scale (squaring doubles a relative error and squares the
             // range, which the absolute floor is not made for).
-            note("exp_avg_sq", check_with_floor(&at(&format!("{name} sqrt(exp_avg_sq)")), &v.sqrt(), &v_ref, grad_floor(&v_ref)));
+            note("exp_avg_sq", check_with_floor(&at(&format!("{name} sqrt(exp_avg_sq)")), &v.sqrt(), &v_ref, moment_floor(&v_ref, &v_64)));
         }
         assert_eq!(r["exp_avg"].as_object().unwrap().len(), moments.len());
     }
@@ -366,6 +391,11 @@ fn plan_case(c: &Case, terminal_q: bool) {
         "plans": plans.iter().zip(&rust).map(|((obs, t0, eval), (_, tape))| json!({"obs": enc(obs), "t0": t0, "eval": eval, "draws": draws_json(tape)})).collect::<Vec<_>>(),
     });
     let ans = reference(&req);
+    // The same updates in float64: how far the official code's own float32 rounding takes each
+    // Adam moment from the exact value, the scale of the moments' floor (see `moment_floor`).
+    let mut req64 = req.clone();
+    req64["float64"] = json!(true);
+    let ans64 = reference(&req64);
     let mut worst_seen = 0.0f64;
     for (i, ((action, tape), r)) in rust.iter().zip(ans["plans"].as_array().unwrap()).enumerate() {
         let at = |what: &str| format!("{c:?} terminal_q={terminal_q} plan {i}: {what}");

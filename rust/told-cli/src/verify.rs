@@ -86,6 +86,22 @@ struct Check {
     build: String,
     incomplete: bool,
     rows: Vec<EvalRow>,
+    /// The committed run's `run.json` `machine`.
+    machine: Value,
+}
+
+/// What a differing verdict adds about the CPU kinds: the committed run's (`machine`, its
+/// `run.json`'s) against this machine's (`here`: [`told_core::results::cpu_kind`]). libtorch's
+/// kernels round differently on another kind, so a run repeats bit for bit on its own only:
+/// "" when the kinds are the same.
+pub fn cpu_note(machine: &Value, here: &(Option<String>, Option<String>)) -> String {
+    let kind = |id: Option<&str>, simd: Option<&str>| format!("{} ({})", simd.unwrap_or("?"), id.unwrap_or("?"));
+    let ours = kind(here.0.as_deref(), here.1.as_deref());
+    match (machine["cpu_id"].as_str(), machine["simd"].as_str()) {
+        (Some(id), Some(simd)) if here.0.as_deref() == Some(id) && here.1.as_deref() == Some(simd) => String::new(),
+        (Some(id), Some(simd)) => format!("; made on another CPU kind, {}, rerun on {ours}: a run repeats bit for bit on its own kind only", kind(Some(id), Some(simd))),
+        _ => format!("; its run.json does not record its CPU kind (rerun on {ours}): a run repeats bit for bit on its own kind only"),
+    }
 }
 
 /// What can be said about a run before anything reruns: `Err` is why it cannot be checked.
@@ -106,6 +122,7 @@ fn prepare(job: &Job, k: usize) -> Result<Check, String> {
         build: head["git_revision"].as_str().unwrap_or("unknown").to_string(),
         incomplete: head["status"] != "complete",
         rows: rows.into_iter().take(k).collect(),
+        machine: head["machine"].clone(),
     })
 }
 
@@ -124,6 +141,7 @@ pub struct VerifyOptions<'a> {
 /// `told sweep --verify`.
 pub fn verify_cmd(specs: &[PathBuf], profile: Profile, opts: &VerifyOptions<'_>) -> anyhow::Result<()> {
     let build = told_core::results::git_revision();
+    let here = told_core::results::cpu_kind(&std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default());
     // Every spec's runs; a folder two specs share is rerun once.
     let mut per_spec: Vec<(String, Vec<(Job, Result<Check, String>)>)> = Vec::new();
     for path in specs {
@@ -196,16 +214,16 @@ pub fn verify_cmd(specs: &[PathBuf], profile: Profile, opts: &VerifyOptions<'_>)
     for (name, runs) in &per_spec {
         let mut lines = Vec::new();
         for (job, prepared) in runs {
-            let (v, run_build, incomplete) = match prepared {
-                Err(why) => (Verdict::Cannot(why.clone()), String::new(), false),
-                Ok(c) => (verdicts[todo[&job.dir]].clone().unwrap_or(Verdict::Cannot("not rerun".into())), c.build.clone(), c.incomplete),
+            let (v, run_build, incomplete, cpu) = match prepared {
+                Err(why) => (Verdict::Cannot(why.clone()), String::new(), false, String::new()),
+                Ok(c) => (verdicts[todo[&job.dir]].clone().unwrap_or(Verdict::Cannot("not rerun".into())), c.build.clone(), c.incomplete, cpu_note(&c.machine, &here)),
             };
             let partial = if incomplete { " (the committed run is not complete)" } else { "" };
             let (head, step, detail) = match &v {
                 Verdict::Reproduced { steps } => {
                     ("reproduced".to_string(), Value::Null, format!("evaluations at steps {} identical{partial}", steps.iter().map(u64::to_string).collect::<Vec<_>>().join(", ")))
                 }
-                Verdict::Differs { step, what } => (format!("differs from step {step}"), json!(step), format!("{what}{partial}")),
+                Verdict::Differs { step, what } => (format!("differs from step {step}"), json!(step), format!("{what}{partial}{cpu}")),
                 Verdict::Cannot(why) => ("cannot be checked".to_string(), Value::Null, why.clone()),
             };
             *counts.entry(v.status()).or_default() += 1;
@@ -229,6 +247,21 @@ mod tests {
 
     fn row(step: u64, reward: f64) -> EvalRow {
         EvalRow { step, reward, seed: 0, reward_std: 1.0, reward_min: reward - 1.0, reward_max: reward + 1.0, episodes: 10, wall_s: step as f64, updates: None }
+    }
+
+    #[test]
+    fn a_differing_run_says_whether_it_was_made_on_another_cpu_kind() {
+        let here = (Some("AuthenticAMD family 26 model 2 stepping 1".to_string()), Some("avx512f".to_string()));
+        let same = json!({"cpu": "AMD EPYC", "cpu_id": "AuthenticAMD family 26 model 2 stepping 1", "simd": "avx512f"});
+        assert_eq!(cpu_note(&same, &here), "");
+        let other = json!({"cpu": "AMD EPYC", "cpu_id": "AuthenticAMD family 25 model 1 stepping 1", "simd": "avx2"});
+        let note = cpu_note(&other, &here);
+        assert!(note.contains("another CPU kind, avx2 (AuthenticAMD family 25 model 1 stepping 1), rerun on avx512f (AuthenticAMD family 26"), "{note}");
+        let older = json!({"cpu": "AMD EPYC", "cores": 2});
+        assert!(cpu_note(&older, &here).contains("does not record its CPU kind"), "{}", cpu_note(&older, &here));
+        // The same generation with other vector instructions (a VM that masks AVX-512) is another kind.
+        let masked = json!({"cpu_id": "AuthenticAMD family 26 model 2 stepping 1", "simd": "avx2"});
+        assert!(cpu_note(&masked, &here).contains("another CPU kind"));
     }
 
     #[test]

@@ -401,17 +401,47 @@ pub fn cwd_git_revision() -> String {
     }
 }
 
-/// What machine ran this: host, OS, CPU model, cores, memory, libtorch threads.
+/// `/proc/cpuinfo`'s value of `key` for the first CPU.
+fn cpuinfo_field(cpuinfo: &str, key: &str) -> Option<String> {
+    cpuinfo.lines().find_map(|l| {
+        let (k, v) = l.split_once(':')?;
+        (k.trim() == key).then(|| v.trim().to_string())
+    })
+}
+
+/// The CPU kind, as far as float results go: `cpu_id` (vendor, family, model, stepping, which
+/// name the CPU generation where a VM hides the model name) and `simd`, the widest vector
+/// instructions it has (avx512f, avx2, avx, sse4_2 or none), which decide the kernels libtorch
+/// runs. Runs on two kinds round differently, so a run is bit-for-bit repeatable on its own
+/// kind only. Read from `/proc/cpuinfo` text; `None` where it does not say.
+pub fn cpu_kind(cpuinfo: &str) -> (Option<String>, Option<String>) {
+    let field = |k: &str| cpuinfo_field(cpuinfo, k);
+    let id = match (field("vendor_id"), field("cpu family"), field("model"), field("stepping")) {
+        (Some(v), Some(f), Some(m), Some(s)) => Some(format!("{v} family {f} model {m} stepping {s}")),
+        _ => None,
+    };
+    let simd = field("flags").map(|flags| {
+        let have: Vec<&str> = flags.split_whitespace().collect();
+        ["avx512f", "avx2", "avx", "sse4_2"].into_iter().find(|f| have.contains(f)).unwrap_or("none").to_string()
+    });
+    (id, simd)
+}
+
+/// What machine ran this: host, OS, CPU model and kind ([`cpu_kind`]), cores, memory, libtorch
+/// threads.
 pub fn machine_info() -> Value {
     let read = |p: &str| fs::read_to_string(p).unwrap_or_default();
     let cpuinfo = read("/proc/cpuinfo");
-    let cpu = cpuinfo.lines().find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).to_string()));
+    let cpu = cpuinfo_field(&cpuinfo, "model name");
+    let (cpu_id, simd) = cpu_kind(&cpuinfo);
     let mem_kb = read("/proc/meminfo").lines().find_map(|l| l.strip_prefix("MemTotal:").and_then(|r| r.trim().split(' ').next()?.parse::<u64>().ok()));
     json!({
         "hostname": read("/proc/sys/kernel/hostname").trim(),
         "os": std::env::consts::OS,
         "arch": std::env::consts::ARCH,
         "cpu": cpu,
+        "cpu_id": cpu_id,
+        "simd": simd,
         "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         "memory_gib": mem_kb.map(|k| (k as f64 / 1048576.0 * 10.0).round() / 10.0),
         "torch_threads": tch::get_num_threads(),
@@ -457,6 +487,16 @@ mod tests {
         assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
         assert_eq!(rfc3339(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(rfc3339(1_796_972_005), "2026-12-11T06:53:25Z");
+    }
+
+    #[test]
+    fn the_cpu_kind_names_the_generation_and_the_widest_vector_instructions() {
+        let zen5 = "processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 26\nmodel\t\t: 2\nmodel name\t: AMD EPYC\nstepping\t: 1\nflags\t\t: fpu sse4_2 avx avx2 avx512f avx512bw\n\nprocessor\t: 1\nmodel\t\t: 9\n";
+        assert_eq!(cpu_kind(zen5), (Some("AuthenticAMD family 26 model 2 stepping 1".into()), Some("avx512f".into())));
+        assert_eq!(cpuinfo_field(zen5, "model name").as_deref(), Some("AMD EPYC"), "'model' is not 'model name'");
+        let avx2 = zen5.replace(" avx512f avx512bw", "").replace("model\t\t: 2", "model\t\t: 1").replace("26", "25");
+        assert_eq!(cpu_kind(&avx2), (Some("AuthenticAMD family 25 model 1 stepping 1".into()), Some("avx2".into())));
+        assert_eq!(cpu_kind("processor\t: 0\n"), (None, None));
     }
 
     #[test]

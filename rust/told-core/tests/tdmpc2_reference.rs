@@ -164,8 +164,13 @@ const ROUNDING_TIMES: f64 = 4.0;
 /// moved by up to 3.0e-5 of the largest element, against 3.6e-6 where the fixed floor was
 /// measured), and the reference's own error moves with them; a wrong term moves one side only.
 fn moment_floor(reference: &Tensor, exact: &Tensor) -> f64 {
-    let own = (reference - exact).abs().max().double_value(&[]);
-    grad_floor(reference).max(ROUNDING_TIMES * own)
+    rounding_floor(grad_floor(reference), reference, exact)
+}
+
+/// `fixed`, or [`ROUNDING_TIMES`] the largest difference between the official code's float32
+/// tensor (`reference`) and its float64 one (`exact`) where that is larger.
+fn rounding_floor(fixed: f64, reference: &Tensor, exact: &Tensor) -> f64 {
+    fixed.max(ROUNDING_TIMES * (reference - exact).abs().max().double_value(&[]))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -330,7 +335,7 @@ fn update_case(c: &Case) {
         let ref_params = r["params"].as_object().unwrap();
         for (name, t) in params {
             let want = dec(ref_params.get(name).unwrap_or_else(|| panic!("{}: the reference has no '{name}'", at("params"))));
-            let floor = param_floor(a.learner().resolved().config().lr, u + 1).max(ROUNDING_TIMES * (&want - dec(&r64["params"][name])).abs().max().double_value(&[]));
+            let floor = rounding_floor(param_floor(a.learner().resolved().config().lr, u + 1), &want, &dec(&r64["params"][name]));
             note("params", check_with_floor(&at(name), t, &want, floor));
         }
         assert_eq!(ref_params.len(), params.len(), "{}: the reference has other tensors", at("params"));

@@ -396,11 +396,6 @@ fn plan_case(c: &Case, terminal_q: bool) {
         "plans": plans.iter().zip(&rust).map(|((obs, t0, eval), (_, tape))| json!({"obs": enc(obs), "t0": t0, "eval": eval, "draws": draws_json(tape)})).collect::<Vec<_>>(),
     });
     let ans = reference(&req);
-    // The same updates in float64: how far the official code's own float32 rounding takes each
-    // Adam moment from the exact value, the scale of the moments' floor (see `moment_floor`).
-    let mut req64 = req.clone();
-    req64["float64"] = json!(true);
-    let ans64 = reference(&req64);
     let mut worst_seen = 0.0f64;
     for (i, ((action, tape), r)) in rust.iter().zip(ans["plans"].as_array().unwrap()).enumerate() {
         let at = |what: &str| format!("{c:?} terminal_q={terminal_q} plan {i}: {what}");
